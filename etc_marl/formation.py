@@ -1,0 +1,92 @@
+"""The formation: offsets p_i, spring matrix K (as an edge list), potential energy and its gradients.
+
+r*_ij = p_i − p_j (decision 1). Neighbours of i are the j with k_ij ≠ 0 (decision 9), stored in CSR form
+(``nbr_ptr[i]:nbr_ptr[i+1]`` indexes ``nbr_idx``/``nbr_w``) for the per-agent loops of the kernel, and as an
+undirected edge list (i < j) for P.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+
+@dataclass(frozen=True)
+class Graph:
+    """Edge list (i < j, weight k_ij) and CSR neighbour lists of a symmetric K."""
+
+    edge_i: np.ndarray  # [E] int64
+    edge_j: np.ndarray  # [E] int64
+    edge_w: np.ndarray  # [E] float64
+    nbr_ptr: np.ndarray  # [N + 1] int64
+    nbr_idx: np.ndarray  # [2E] int64
+    nbr_w: np.ndarray  # [2E] float64
+
+    @classmethod
+    def from_K(cls, K: np.ndarray) -> "Graph":
+        i, j = np.nonzero(np.triu(K, 1))
+        N = K.shape[0]
+        ptr = np.zeros(N + 1, dtype=np.int64)
+        idx, w = [], []
+        for a in range(N):
+            nb = np.flatnonzero(K[a])
+            idx.extend(nb.tolist())
+            w.extend(K[a, nb].tolist())
+            ptr[a + 1] = ptr[a] + nb.size
+        return cls(i.astype(np.int64), j.astype(np.int64), K[i, j].astype(np.float64), ptr,
+                   np.array(idx, dtype=np.int64), np.array(w, dtype=np.float64))
+
+    @property
+    def num_edges(self) -> int:
+        return int(self.edge_i.size)
+
+
+def potential_energy(q: np.ndarray, offsets: np.ndarray, graph: Graph) -> np.ndarray:
+    """P(q, t) of eq:PotEnergy for q [..., N, n] → [...].
+
+    ½ Σ_i Σ_j k_ij ‖r_ij − r*_ij‖² counts each undirected edge twice, so it is Σ_edges k_ij ‖·‖².
+    """
+    dev = (q[..., graph.edge_i, :] - q[..., graph.edge_j, :]) - (offsets[graph.edge_i] - offsets[graph.edge_j])
+    return np.einsum("e,...e->...", graph.edge_w, np.sum(dev * dev, axis=-1))
+
+
+def formation_gradient(q: np.ndarray, offsets: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """g_i = ∂P/∂q_i = Σ_j k_ij (r_ij − r*_ij) of eq:Calcul_gi (k₀ = 0) for q [..., N, n] → [..., N, n]."""
+    dev = q - offsets
+    return K.sum(axis=1)[:, None] * dev - np.einsum("ij,...jn->...in", K, dev)
+
+
+@njit(cache=True)
+def potential_energy_episode(q, offsets, edge_i, edge_j, edge_w):
+    """P(q, t) (eq:PotEnergy) of one episode, q: [N, n]."""
+    n = q.shape[1]
+    P = 0.0
+    for e in range(edge_i.shape[0]):
+        a = edge_i[e]
+        b = edge_j[e]
+        s = 0.0
+        for k in range(n):
+            r = q[a, k] - q[b, k] - (offsets[a, k] - offsets[b, k])
+            s += r * r
+        P += edge_w[e] * s
+    return P
+
+
+@njit(cache=True)
+def formation_gradient_bar(i, q, qd, qh, qhd, offsets, nbr_ptr, nbr_idx, nbr_w, k0, eps_i, epsd_i, gb, gbd):
+    """ḡ_i (eq:gibar) and its time derivative for agent i, from its own state and its estimates of its
+    neighbours: r̄_ij = q_i − q̂_j, dr̄_ij = q̇_i − q̂̇_j (eq:Calcul_bar(gi)), plus k₀ ε_i for tracking.
+
+    q, qd, qh, qhd: [N, n] (true states and the shared estimates q̂_j); eps_i, epsd_i: ε_i and ε̇_i [n];
+    writes gb, gbd [n].
+    """
+    n = q.shape[1]
+    for k in range(n):
+        gb[k] = k0 * eps_i[k]
+        gbd[k] = k0 * epsd_i[k]
+    for e in range(nbr_ptr[i], nbr_ptr[i + 1]):
+        j = nbr_idx[e]
+        w = nbr_w[e]
+        for k in range(n):
+            gb[k] += w * (q[i, k] - qh[j, k] - (offsets[i, k] - offsets[j, k]))
+            gbd[k] += w * (qd[i, k] - qhd[j, k])

@@ -1,0 +1,57 @@
+"""Reference trajectory q₁*(t) of the paper's tracking scenarios, with its first two derivatives.
+
+The paper prints q̇₁*(t) = [4 sin 0.4t, 4 cos 0.4t, 0.4t] (third component, the heading rate, only for the
+ship). Decision 7 reads it as the velocity with q₁*(0) = q₁(0) ("velocity" mode, default); "position" mode
+reads the same vector as q₁*(t) itself. Agent i tracks q_i* = q₁* + p_i − p₁ (Table of notations).
+"""
+
+import numpy as np
+from numba import njit
+
+FORMATION_ONLY, VELOCITY, POSITION = 0, 1, 2
+MODE_ID = {"velocity": VELOCITY, "position": POSITION}
+OMEGA = 0.4
+
+
+@njit(cache=True)
+def reference_eval(mode, t, q1s0, out):
+    """Write q₁*(t), q̇₁*(t), q̈₁*(t) into out[0], out[1], out[2] (out: [3, n], n = 2 or 3).
+
+    ``mode`` FORMATION_ONLY gives q₁* = q1s0 and zero derivatives (k₀ = 0: no reference is used).
+    """
+    n = out.shape[1]
+    s = np.sin(OMEGA * t)
+    c = np.cos(OMEGA * t)
+    if mode == VELOCITY:
+        # ∫ q̇₁* from 0: [10(1 − cos 0.4t), 10 sin 0.4t, 0.2 t²]
+        pos = (10.0 * (1.0 - c), 10.0 * s, 0.2 * t * t)
+        vel = (4.0 * s, 4.0 * c, 0.4 * t)
+        acc = (1.6 * c, -1.6 * s, 0.4)
+        for k in range(n):
+            out[0, k] = q1s0[k] + pos[k]
+            out[1, k] = vel[k]
+            out[2, k] = acc[k]
+    elif mode == POSITION:
+        pos = (4.0 * s, 4.0 * c, 0.4 * t)
+        vel = (1.6 * c, -1.6 * s, 0.4)
+        acc = (-0.64 * s, -0.64 * c, 0.0)
+        for k in range(n):
+            out[0, k] = pos[k]
+            out[1, k] = vel[k]
+            out[2, k] = acc[k]
+    else:
+        for k in range(n):
+            out[0, k] = q1s0[k]
+            out[1, k] = 0.0
+            out[2, k] = 0.0
+
+
+def reference_trajectory(mode: str | None, t: np.ndarray, q1s0: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Vectorised q₁*, q̇₁*, q̈₁* at times t [T] for a start q1s0 [n] → three arrays [T, n]."""
+    t = np.atleast_1d(np.asarray(t, dtype=np.float64))
+    n = q1s0.shape[0]
+    out = np.empty((t.shape[0], 3, n))
+    mid = FORMATION_ONLY if mode is None else MODE_ID[mode]
+    for k, tk in enumerate(t):
+        reference_eval(mid, tk, q1s0, out[k])
+    return out[:, 0], out[:, 1], out[:, 2]

@@ -1,0 +1,299 @@
+"""BatchSimulator: B independent episodes of one scenario, stepped one slot at a time.
+
+    sim = BatchSimulator("di-formation", num_episodes=B)
+    sim.reset(seed=0)                      # t = 0: every agent broadcasts, slot 0 is integrated
+    while not sim.done:
+        sim.step(sim.trigger())            # broadcast decisions [B, N] for the slot starting at sim.t
+
+Conventions (DESIGN.md): one slot = Δt; inside a step the decisions are read, the messages delivered, the
+slot's perturbation drawn and everything integrated over [t, t + Δt); P, ‖ε₀‖, ḡ, s̄ and Theorem 1's sides
+are then available at t + Δt. ``reset`` owns the t = 0 broadcast (decision 8): it delivers and counts the
+N initial messages and integrates slot 0, so an episode has T/Δt − 1 decisions.
+
+Random draws: episode b has its own ``numpy.random.Generator`` seeded with its seed (``seed + b`` when one
+int is given, as Gymnasium's vector envs do), drawn outside the compiled kernel in chunks of slots. The
+draws of an episode depend only on its seed, so a batch equals B single episodes bit for bit. Per episode,
+the mismatch Ξ (θ̄(0) = θ_nominal ⊙ (1 + level·Ξ)) is drawn first, then the perturbations slot by slot.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import kernels as kn
+from .dynamics import MODEL_ID, MODELS, surface_ship
+from .estimators import ESTIMATOR_ID
+from .formation import Graph
+from .reference import FORMATION_ONLY, MODE_ID
+from .scenario import Scenario, resolve_scenario
+from .triggering import convergence_bound, theta_bounds, trigger_condition
+
+__all__ = ["BatchSimulator", "StepResult"]
+
+#: |state| above this ends the episode as diverged.
+DEFAULT_BOUND = 1e6
+#: Slots of perturbations drawn per episode at a time (any value gives the same draws).
+_CHUNK = 64
+#: Below this many episodes the serial kernel beats the threaded one.
+_PARALLEL_MIN_B = 8
+
+
+@dataclass
+class StepResult:
+    """What one slot produced, at its end time ``t`` (arrays are views: copy to keep them)."""
+
+    t: float
+    P: np.ndarray  # [B] P(q, t)
+    eps0: np.ndarray  # [B] ‖q₁ − q₁*‖ (0 without a reference)
+    messages: np.ndarray  # [B] messages sent in this slot
+    diverged: np.ndarray  # [B] bool, episode ended by divergence (at or before this slot)
+
+
+class BatchSimulator:
+    """B episodes of ``scenario`` at once; state arrays are ``[B, N, n]``.
+
+    Args:
+        scenario: a Scenario, preset name or scenario file.
+        num_episodes: B.
+        parallel: use the threaded kernel (default: when B ≥ 8).
+        bound: |state| beyond which an episode is ended as diverged.
+    """
+
+    def __init__(self, scenario: Scenario | str | Path, num_episodes: int = 1, *, parallel: bool | None = None,
+                 bound: float = DEFAULT_BOUND):
+        sc = resolve_scenario(scenario)
+        if not isinstance(num_episodes, int | np.integer) or num_episodes < 1:
+            raise ValueError(f"num_episodes: got {num_episodes!r}, expected an integer >= 1")
+        self.scenario = sc
+        self.B = B = int(num_episodes)
+        self.N = N = sc.N
+        self.n = n = sc.n
+        mod = MODELS[sc.model]
+        self.p = p = mod.N_PARAMS
+        self.graph = Graph.from_K(sc.array("K"))
+        self._graph_t = (self.graph.nbr_ptr, self.graph.nbr_idx, self.graph.nbr_w,
+                         self.graph.edge_i, self.graph.edge_j, self.graph.edge_w)
+        self.offsets = sc.array("offsets")
+        self.theta_nominal = mod.THETA_NOMINAL.copy()
+        self.theta_min, self.theta_max = theta_bounds(self.theta_nominal)
+        self.alpha_M = float(sc.alpha.max())
+        g = sc.gains
+        prm = np.zeros(kn.N_PRM)
+        prm[kn.KP], prm[kn.KG], prm[kn.KS], prm[kn.K0] = g.kp, g.kg, g.ks, g.k0
+        prm[kn.GAMMA], prm[kn.BGAIN], prm[kn.KM], prm[kn.KC] = g.gamma, g.b, g.kM, g.kC
+        prm[kn.ALPHA_M], prm[kn.ETA], prm[kn.ETA2], prm[kn.BOUND] = (
+            self.alpha_M, sc.trigger.eta, sc.trigger.eta2, bound)
+        self._prm = prm
+        iprm = np.zeros(kn.N_IPRM, dtype=np.int64)
+        iprm[kn.MODEL] = MODEL_ID[sc.model]
+        iprm[kn.ESTIMATOR] = ESTIMATOR_ID[sc.estimator]
+        iprm[kn.REF_MODE] = FORMATION_ONLY if sc.reference is None else MODE_ID[sc.reference.mode]
+        iprm[kn.BODY_FRAME] = 1 if sc.perturbation.frame == "body" else 0
+        iprm[kn.SUBSTEPS] = sc.substeps
+        self._iprm = iprm
+        self.parallel = B >= _PARALLEL_MIN_B if parallel is None else bool(parallel)
+        self._kernel = kn.slot_parallel if self.parallel else kn.slot_serial
+        self.dt = sc.dt
+        self.num_slots = sc.num_slots
+        self.bound = Bound = convergence_bound(sc)
+        del Bound
+        self._d_half = sc.perturbation.dmax / np.sqrt(3.0)
+        # state and outputs
+        self.X = np.zeros((B, N, kn.state_size(n, p)))
+        self.theta_msg = np.zeros((B, N, p))  # θ̄ carried by each agent's last message
+        self.q1s0 = np.zeros((B, n))
+        self._scratch = kn.empty_scratch(B, N, n, p)
+        self.P = np.zeros(B)
+        self.eps0 = np.zeros(B)
+        self.gbar = np.zeros((B, N, n))
+        self.sbar = np.zeros((B, N, n))
+        self.sides = np.zeros((B, N, 4))
+        self.diverged = np.zeros(B, dtype=np.bool_)
+        self.messages = np.zeros((B, N), dtype=np.int64)
+        self.last_broadcast = np.zeros((B, N), dtype=np.int64)
+        self.slot = 0
+        self._rngs: list[np.random.Generator] = []
+        self._d = np.zeros((B, _CHUNK, N, n))
+        self._d_pos = _CHUNK
+        self._zero_d = np.zeros((B, N, n))
+        self._needs_reset = True
+
+    # -- views of the state ----------------------------------------------------------------------------
+    @property
+    def q(self) -> np.ndarray:
+        """Positions q [B, N, n]."""
+        return self.X[:, :, 0:self.n]
+
+    @property
+    def qd(self) -> np.ndarray:
+        """Velocities q̇ [B, N, n]."""
+        return self.X[:, :, self.n:2 * self.n]
+
+    @property
+    def theta_bar(self) -> np.ndarray:
+        """θ̄ [B, N, p]."""
+        return self.X[:, :, 2 * self.n:2 * self.n + self.p]
+
+    @property
+    def q_hat(self) -> np.ndarray:
+        """q̂_i [B, N, n]: the estimate of agent i its neighbours (and i itself) hold."""
+        n, p = self.n, self.p
+        return self.X[:, :, 2 * n + p:3 * n + p]
+
+    @property
+    def qd_hat(self) -> np.ndarray:
+        """q̂̇_i [B, N, n]."""
+        n, p = self.n, self.p
+        return self.X[:, :, 3 * n + p:4 * n + p]
+
+    @property
+    def theta_hat(self) -> np.ndarray:
+        """θ̂_i [B, N, p]."""
+        n, p = self.n, self.p
+        return self.X[:, :, 4 * n + p:4 * n + 2 * p]
+
+    @property
+    def t(self) -> float:
+        """Time of the next slot's start (= time of the latest outputs)."""
+        return self.slot * self.dt
+
+    @property
+    def done(self) -> bool:
+        return self.slot >= self.num_slots
+
+    def estimation_errors(self) -> tuple[np.ndarray, np.ndarray]:
+        """(e_i^i, ė_i^i) = (q̂_i − q_i, q̂̇_i − q̇_i), each [B, N, n]."""
+        return self.q_hat - self.q, self.qd_hat - self.qd
+
+    def reference(self) -> tuple[np.ndarray, np.ndarray]:
+        """(q_i*, q̇_i*) at the current time, each [B, N, n] (zeros and q1s0-based for formation only)."""
+        from .reference import reference_eval
+
+        ref = np.zeros((3, self.n))
+        mode = int(self._iprm[kn.REF_MODE])
+        qs = np.empty((self.B, self.N, self.n))
+        for b in range(self.B):  # not on the hot path: used by plots and observations of tracking
+            reference_eval(mode, self.t, self.q1s0[b], ref)
+            qs[b] = ref[0] + self.offsets - self.offsets[0]
+        qsd = np.broadcast_to(ref[1], qs.shape).copy()
+        return qs, qsd
+
+    # -- episode control -------------------------------------------------------------------------------
+    def reset(self, seed: int | Sequence[int] | None = None, *, initial_positions: np.ndarray | None = None,
+              initial_velocities: np.ndarray | None = None) -> StepResult:
+        """Start B new episodes: draw θ̄(0), broadcast from every agent at t = 0 and integrate slot 0.
+
+        Args:
+            seed: one int (episode b gets seed + b), B ints, or None (fresh entropy).
+            initial_positions / initial_velocities: optional [B, N, n] (or [N, n]) overriding the scenario's.
+        """
+        B, N, n, p = self.B, self.N, self.n, self.p
+        if seed is None:
+            seeds = np.random.SeedSequence().generate_state(B).tolist()
+        elif isinstance(seed, int | np.integer):
+            seeds = [int(seed) + b for b in range(B)]
+        else:
+            seeds = [int(s) for s in seed]
+            if len(seeds) != B:
+                raise ValueError(f"seed: got {len(seeds)} seeds, expected {B} (one per episode) or one int")
+        self.seeds = seeds
+        self._rngs = [np.random.default_rng(s) for s in seeds]
+        sc = self.scenario
+        q0 = sc.array("initial_positions") if initial_positions is None else np.asarray(initial_positions, float)
+        qd0 = sc.array("initial_velocities") if initial_velocities is None else np.asarray(initial_velocities, float)
+        for name, arr in (("initial_positions", q0), ("initial_velocities", qd0)):
+            if arr.shape not in ((N, n), (B, N, n)) or not np.all(np.isfinite(arr)):
+                raise ValueError(f"{name}: got shape {arr.shape}, expected finite [{N}, {n}] or [{B}, {N}, {n}]")
+        X = self.X
+        X[:] = 0.0
+        X[:, :, 0:n] = q0
+        X[:, :, n:2 * n] = qd0
+        X[:, :, 2 * n:2 * n + p] = self._draw_theta_bar0()
+        # decision 7: q₁*(0) = q₁(0) in velocity mode
+        self.q1s0[:] = X[:, 0, 0:n]
+        self.diverged[:] = False
+        self.messages[:] = 0
+        self.last_broadcast[:] = 0
+        self.slot = 0
+        self._d_pos = _CHUNK
+        self._needs_reset = False
+        return self.step(np.ones((B, N), dtype=np.bool_))
+
+    def _draw_theta_bar0(self) -> np.ndarray:
+        """θ̄_i(0) = θ_nominal ⊙ (1 + level·Ξ_i), Ξ iid ±1 from each episode's generator [B, N, p]."""
+        level = self.scenario.mismatch
+        theta = np.broadcast_to(self.theta_nominal, (self.B, self.N, self.p)).copy()
+        if level == 0.0:
+            return theta
+        for b, rng in enumerate(self._rngs):
+            if self.scenario.model == "SS":
+                # the paper's Ξ^M, Ξ^C, Ξ^D: three 3×3 matrices per agent, mapped onto the 16 parameters
+                xi = rng.choice(np.array([-1.0, 1.0]), size=(self.N, 3, 3, 3))
+                entry = np.array(surface_ship.HADAMARD_ENTRY)
+                signs = xi[:, entry[:, 0], entry[:, 1], entry[:, 2]]
+            else:
+                signs = rng.choice(np.array([-1.0, 1.0]), size=(self.N, self.p))
+            theta[b] *= 1.0 + level * signs
+        return theta
+
+    def _perturbation(self) -> np.ndarray:
+        """This slot's d [B, N, n], components iid U(−Dmax/√3, Dmax/√3) (decision 6)."""
+        if self._d_half == 0.0:
+            return self._zero_d
+        if self._d_pos == _CHUNK:
+            h = self._d_half
+            for b, rng in enumerate(self._rngs):  # once per _CHUNK slots, not per step
+                self._d[b] = rng.uniform(-h, h, size=(_CHUNK, self.N, self.n))
+            self._d_pos = 0
+        d = self._d[:, self._d_pos]
+        self._d_pos += 1
+        return d
+
+    def step(self, broadcast: np.ndarray) -> StepResult:
+        """Advance every episode by one slot with the broadcast decisions ``broadcast`` [B, N].
+
+        A diverged episode does not move and sends nothing.
+        """
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step()")
+        if self.done:
+            raise RuntimeError(f"the episodes are over (T = {self.scenario.T} s, {self.num_slots} slots): reset()")
+        bc = np.asarray(broadcast)
+        if bc.shape != (self.B, self.N):
+            raise ValueError(f"broadcast: got shape {bc.shape}, expected [{self.B}, {self.N}] booleans")
+        if bc.dtype != np.bool_:
+            if not np.all((bc == 0) | (bc == 1)):
+                raise ValueError(f"broadcast: got values {np.unique(bc)[:5]}, expected 0/1 or booleans")
+            bc = bc.astype(np.bool_)
+        bc = bc & ~self.diverged[:, None]
+        d = self._perturbation()
+        self.last_perturbation = d  # [B, N, n], the slot's d (a view: copy to keep)
+        t0 = self.slot * self.dt
+        t1 = (self.slot + 1) * self.dt
+        W, V, YS, REF = self._scratch
+        self._kernel(self.X, self.theta_msg, bc, d, t0, t1, self.q1s0, self.offsets, self.theta_nominal, self.theta_min,
+                     self.theta_max, self._graph_t, self._prm, self._iprm, W, V, YS, REF, self.P, self.eps0,
+                     self.gbar, self.sbar, self.sides, self.diverged)
+        self.messages += bc
+        self.last_broadcast[bc] = self.slot
+        self.slot += 1
+        return StepResult(t1, self.P, self.eps0, bc.sum(axis=1), self.diverged)
+
+    # -- Theorem 1 -------------------------------------------------------------------------------------
+    def trigger(self, eta: np.ndarray | float | None = None) -> np.ndarray:
+        """Theorem 1's decision [B, N] for the slot starting now, from the sides at the current time.
+
+        ``eta`` (scalar or [B, N]) replaces the scenario's η in condition (1).
+        """
+        shift = 0.0 if eta is None else np.asarray(eta, dtype=np.float64) - self.scenario.trigger.eta
+        return trigger_condition(self.sides, shift) & ~self.diverged[:, None]
+
+    def observe_now(self) -> None:
+        """Recompute P, ‖ε₀‖, ḡ, s̄ and the sides at the current time from X (after editing X by hand)."""
+        W, V, YS, REF = self._scratch
+        kn.observe(self.X, self.t, self.q1s0, self.offsets, self.theta_min, self.theta_max, self._graph_t,
+                   self._prm, self._iprm, V, YS, REF, self.P, self.eps0, self.gbar, self.sbar, self.sides)

@@ -1,0 +1,136 @@
+"""Theorem 1: the communication triggering conditions (CTC), their two sides per agent, c₃ and ξ.
+
+Agent i broadcasts at a slot boundary when either condition holds on its current state:
+
+    (1)  k_s s̄ᵀs̄ + k_p k_g ḡᵀḡ + η  ≤  α_M²(k_e‖e‖² + k_p k_M‖ė‖²) + α_M k_C² k_p ‖e‖² Σ_j k_ji(‖q̂̇_j‖ + η₂)²
+                                         + k_g b ‖q̇_i − q̇_i*‖² + k_p‖e‖[α_M²(1 + w²) + w²/(1 + w²)]
+         (eq:condition event-triggered ei), k_e = k_s k_p² + k_g k_p + k_g/b, w = ‖ |Y_i| Δθ_i,max ‖,
+         Y_i = Y(q_i, q̇_i, p̄̇_i, p̄_i), e = e_i^i = q̂_i − q_i, ė = ė_i^i = q̂̇_i − q̇_i (decision 10)
+    (2)  ‖q̇_i‖ ≥ ‖q̂̇_i‖ + η₂   (eq:Second CTC)
+
+The sides are exposed as ``sides[..., 4] = (lhs1, rhs1, lhs2, rhs2)`` so that policies and observations can
+use them, not only the boolean; lhs1 contains the scenario's η.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from .dynamics import regressor
+
+LHS1, RHS1, LHS2, RHS2 = 0, 1, 2, 3
+#: A4 bounds: θ_min, θ_max = θ_nominal (1 ∓ THETA_BOUND) (decision 3).
+THETA_BOUND = 0.1
+
+
+def theta_bounds(theta_nominal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(θ_min, θ_max) of A4 [p], elementwise ordered for negative nominal entries (decision 3)."""
+    a = theta_nominal * (1.0 - THETA_BOUND)
+    b = theta_nominal * (1.0 + THETA_BOUND)
+    return np.minimum(a, b), np.maximum(a, b)
+
+
+@njit(cache=True)
+def trigger_sides(model, i, q, qd, theta_bar, qh, qhd, gb, sb, pb, pbd, qsd, nbr_ptr, nbr_idx, nbr_w,
+                  theta_min, theta_max, kp, kg, ks, b, kM, kC, alpha_M, eta, eta2, Y, out):
+    """The four sides of Theorem 1's conditions for agent i, written to out[4].
+
+    q, qd, qh, qhd: [N, n]; theta_bar: [N, p]; gb, sb, pb, pbd, qsd: agent i's ḡ, s̄, p̄, p̄̇, q̇_i* [n];
+    theta_min/max: [p]; Y: [n, p] scratch.
+    """
+    n = q.shape[1]
+    p = theta_bar.shape[1]
+    e2 = 0.0
+    ed2 = 0.0
+    s2 = 0.0
+    g2 = 0.0
+    v2 = 0.0
+    qd2 = 0.0
+    qhd2 = 0.0
+    for k in range(n):
+        e = qh[i, k] - q[i, k]
+        ed = qhd[i, k] - qd[i, k]
+        e2 += e * e
+        ed2 += ed * ed
+        s2 += sb[k] * sb[k]
+        g2 += gb[k] * gb[k]
+        dv = qd[i, k] - qsd[k]
+        v2 += dv * dv
+        qd2 += qd[i, k] * qd[i, k]
+        qhd2 += qhd[i, k] * qhd[i, k]
+    # Σ_j k_ji (‖q̂̇_j^i‖ + η₂)²: agent i's estimates of its neighbours' velocities (K symmetric)
+    sk = 0.0
+    for e_ in range(nbr_ptr[i], nbr_ptr[i + 1]):
+        j = nbr_idx[e_]
+        vj = 0.0
+        for k in range(n):
+            vj += qhd[j, k] * qhd[j, k]
+        a = math.sqrt(vj) + eta2
+        sk += nbr_w[e_] * a * a
+    # w = ‖ |Y_i| Δθ_i,max ‖ (eq:Deltatheta)
+    regressor(model, q[i], qd[i], pbd, pb, Y)
+    w2 = 0.0
+    for k in range(n):
+        acc = 0.0
+        for m in range(p):
+            d1 = abs(theta_bar[i, m] - theta_min[m])
+            d2 = abs(theta_bar[i, m] - theta_max[m])
+            acc += abs(Y[k, m]) * (d1 if d1 > d2 else d2)
+        w2 += acc * acc
+    ke = ks * kp * kp + kg * kp + kg / b
+    aM2 = alpha_M * alpha_M
+    out[LHS1] = ks * s2 + kp * kg * g2 + eta
+    out[RHS1] = (aM2 * (ke * e2 + kp * kM * ed2) + alpha_M * kC * kC * kp * e2 * sk + kg * b * v2
+                 + kp * math.sqrt(e2) * (aM2 * (1.0 + w2) + w2 / (1.0 + w2)))
+    out[LHS2] = math.sqrt(qd2)
+    out[RHS2] = math.sqrt(qhd2) + eta2
+
+
+def trigger_condition(sides: np.ndarray, eta_shift: np.ndarray | float = 0.0) -> np.ndarray:
+    """Theorem 1's decision from the sides [..., 4] → bool [...]: (1) or (2) holds.
+
+    ``eta_shift`` is added to lhs1: pass η' − η to decide with another threshold η' (the env's eta mode).
+    """
+    return (sides[..., LHS1] + eta_shift <= sides[..., RHS1]) | (sides[..., LHS2] >= sides[..., RHS2])
+
+
+@dataclass(frozen=True)
+class Bound:
+    """Theorem 1's bound: c₃, ξ (eq:Borne eta2) and why ξ is infinite when it is."""
+
+    k1: float
+    c3: float
+    xi: float
+    reason: str
+
+
+def convergence_bound(scenario, delta_max: float = 0.0) -> Bound:
+    """c₃ and ξ = N/(k_g c₃)[D_max² + η + c₃ Δ_max] of Theorem 1 (eq:Borne eta2).
+
+    With the paper's k_s = 1 + k_p(k_M + 1), k₁ = 0 so c₃ = 0 and ξ = ∞; with k₀ = 0 likewise (decision 12).
+    ``delta_max`` is Δ_max = max_i sup_t Δθ_iᵀ Γ_i⁻¹ Δθ_i (0 when adaptation is off: Γ⁻¹ is undefined, and the
+    term is left out).
+    """
+    g = scenario.gains
+    K = scenario.array("K")
+    k1 = g.ks - (1.0 + g.kp * (g.kM + 1.0))
+    nz = K[K > 0]
+    alpha_min = float(K.sum(axis=1).min())
+    c3 = min(1.0, k1, g.kp, g.k0, 2 * g.k0 * (2 * g.k0 + alpha_min * nz.min() / nz.max())) / max(1.0, g.kM)
+    if abs(k1) <= 1e-9 * max(1.0, g.ks):
+        k1 = 0.0
+        c3 = 0.0
+    if c3 <= 0.0:
+        reasons = []
+        if k1 <= 0.0:
+            reasons.append("k1 = ks - (1 + kp(kM + 1)) = 0 (ks on Theorem 1's lower bound)")
+        if g.k0 <= 0.0:
+            reasons.append("k0 = 0 (formation only)")
+        return Bound(k1, 0.0, math.inf, "c3 = 0 because " + " and ".join(reasons) + ": P(q,T) <= xi is vacuous")
+    N = scenario.N
+    xi = N / (g.kg * c3) * (scenario.perturbation.dmax**2 + scenario.trigger.eta + c3 * delta_max)
+    return Bound(k1, c3, xi, "")
