@@ -12,7 +12,7 @@ from numba import njit
 from .dynamics import coriolis_apply, mass_apply, regressor
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def sliding_terms(gb, gbd, qd_i, qsd, qsdd, kp, sb, pb, pbd):
     """s̄_i, p̄_i, p̄̇_i [n] from ḡ_i, ḡ̇_i, q̇_i and the reference velocity/acceleration."""
     for k in range(gb.shape[0]):
@@ -21,7 +21,7 @@ def sliding_terms(gb, gbd, qd_i, qsd, qsdd, kp, sb, pb, pbd):
         pbd[k] = kp * gbd[k] - qsdd[k]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def control_input(model, theta_bar, q_i, qd_i, sb, gb, pb, pbd, ks, kg, tmp_m, tmp_c, tau):
     """τ_i [n] of eq:Control input with tracking: Y θ̄ = M̄ p̄̇ + C̄ p̄ with M̄, C̄ built from θ̄ (A3)."""
     mass_apply(model, theta_bar, q_i, pbd, tmp_m)
@@ -30,7 +30,7 @@ def control_input(model, theta_bar, q_i, qd_i, sb, gb, pb, pbd, ks, kg, tmp_m, t
         tau[k] = -ks * sb[k] - kg * gb[k] - tmp_m[k] - tmp_c[k]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def adaptation_rate(model, gamma, q_i, qd_i, pbd, pb, sb, Y, theta_dot):
     """θ̄̇_i = γ Yᵀ s̄_i [p] (eq:Calcul dot(Theta)-1); Y [n, p] is scratch."""
     p = theta_dot.shape[0]

@@ -20,7 +20,7 @@ CONSTANT, ACCURATE = 0, 1
 ESTIMATOR_ID = {"constant": CONSTANT, "accurate": ACCURATE}
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def accurate_estimator_rhs(model, theta_hat, theta_msg, qh, qhd, qs, qsd, qsdd, kp, kg, ks, k0, gamma,
                            eh, ehd, mh, mhd, tmp_a, tmp_b, tmp_c, Y, qhdd, theta_hat_dot):
     """q̂̈_j [n] and θ̂̇_j [p] of the accurate estimator of agent j (q̂, q̂̇ [n]; q_j*, q̇*, q̈* [n]).

@@ -48,7 +48,7 @@ def state_size(n: int, p: int) -> int:
     return 4 * n + 2 * p
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _agent_terms(i, Xb, ref, offsets, graph, prm, n, p, V):
     """ḡ_i, ḡ̇_i, s̄_i, p̄_i, p̄̇_i and agent i's reference q_i*, q̇*, q̈* into the rows of V [N_VEC, n]."""
     nbr_ptr, nbr_idx, nbr_w = graph[0], graph[1], graph[2]
@@ -67,7 +67,7 @@ def _agent_terms(i, Xb, ref, offsets, graph, prm, n, p, V):
     sliding_terms(V[GB], V[GBD], qd[i], V[QSD], V[QSDD], prm[KP], V[SB], V[PB], V[PBD])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _rhs(Xb, thm_b, t, out, d_b, q1s0_b, offsets, theta_true, graph, prm, iprm, n, p, V, Y, ref):
     """out[N, S] = dX/dt of one episode at time t (closed loop with the estimators)."""
     model = iprm[MODEL]

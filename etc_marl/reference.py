@@ -13,7 +13,7 @@ MODE_ID = {"velocity": VELOCITY, "position": POSITION}
 OMEGA = 0.4
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def reference_eval(mode, t, q1s0, out):
     """Write q₁*(t), q̇₁*(t), q̈₁*(t) into out[0], out[1], out[2] (out: [3, n], n = 2 or 3).
 

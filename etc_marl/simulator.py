@@ -278,6 +278,7 @@ class BatchSimulator:
         self._kernel(self.X, self.theta_msg, bc, d, t0, t1, self.q1s0, self.offsets, self.theta_nominal, self.theta_min,
                      self.theta_max, self._graph_t, self._prm, self._iprm, W, V, YS, REF, self.P, self.eps0,
                      self.gbar, self.sbar, self.sides, self.diverged)
+        self.delivered = bc  # [B, N] the messages actually sent in this slot
         self.messages += bc
         self.last_broadcast[bc] = self.slot
         self.slot += 1

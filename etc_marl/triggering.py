@@ -34,7 +34,7 @@ def theta_bounds(theta_nominal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.minimum(a, b), np.maximum(a, b)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def trigger_sides(model, i, q, qd, theta_bar, qh, qhd, gb, sb, pb, pbd, qsd, nbr_ptr, nbr_idx, nbr_w,
                   theta_min, theta_max, kp, kg, ks, b, kM, kC, alpha_M, eta, eta2, Y, out):
     """The four sides of Theorem 1's conditions for agent i, written to out[4].

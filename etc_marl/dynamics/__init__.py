@@ -19,7 +19,7 @@ def theta_nominal(model: str):
     return MODELS[model].THETA_NOMINAL.copy()
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def mass_apply(model, theta, q, x, out):
     """out = M(q) x with M built from θ (eq:Prop. Yi)."""
     if model == DI:
@@ -28,7 +28,7 @@ def mass_apply(model, theta, q, x, out):
         surface_ship.mass_apply(theta, q, x, out)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def coriolis_apply(model, theta, q, qd, y, out):
     """out = C(q, q̇) y with C built from θ."""
     if model == DI:
@@ -37,7 +37,7 @@ def coriolis_apply(model, theta, q, qd, y, out):
         surface_ship.coriolis_apply(theta, q, qd, y, out)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def mass_solve(model, theta, q, rhs, out):
     """out = M(q)⁻¹ rhs."""
     if model == DI:
@@ -46,7 +46,7 @@ def mass_solve(model, theta, q, rhs, out):
         surface_ship.mass_solve(theta, q, rhs, out)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def regressor(model, q, qd, x1, x2, Y):
     """Y[n, p] = Y(q, q̇, x1, x2) (A3)."""
     if model == DI:

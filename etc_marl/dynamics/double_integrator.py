@@ -22,14 +22,14 @@ def _norm(v):
     return np.sqrt(s)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def mass_apply(theta, q, x, out):
     """out = M(q) x."""
     for k in range(N_DIM):
         out[k] = theta[0] * x[k]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def coriolis_apply(theta, q, qd, y, out):
     """out = C(q, q̇) y."""
     c = theta[1] * _norm(qd)
@@ -37,14 +37,14 @@ def coriolis_apply(theta, q, qd, y, out):
         out[k] = c * y[k]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def mass_solve(theta, q, rhs, out):
     """out = M(q)⁻¹ rhs."""
     for k in range(N_DIM):
         out[k] = rhs[k] / theta[0]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def regressor(q, qd, x1, x2, Y):
     """Y[n, p] = Y(q, q̇, x1, x2) (eq:Prop. Yi)."""
     nv = _norm(qd)

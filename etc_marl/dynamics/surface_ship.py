@@ -53,7 +53,7 @@ def _to_earth(c, s, b0, b1, b2, out):
     out[2] = b2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def mass_apply(theta, q, x, out):
     """out = M(q) x = J M_b Jᵀ x."""
     c = np.cos(q[2])
@@ -64,7 +64,7 @@ def mass_apply(theta, q, x, out):
     _to_earth(c, s, theta[0] * a0, theta[1] * a1 + theta[2] * a2, theta[3] * a1 + theta[4] * a2, out)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def coriolis_apply(theta, q, qd, y, out):
     """out = C(q, q̇) y = J [C_b(v) − ψ̇ M_b S + D_b] Jᵀ y."""
     c = np.cos(q[2])
@@ -90,7 +90,7 @@ def coriolis_apply(theta, q, qd, y, out):
     _to_earth(c, s, f0, f1, f2, out)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def mass_solve(theta, q, rhs, out):
     """out = M(q)⁻¹ rhs = J M_b⁻¹ Jᵀ rhs (M_b block-diagonal: 1×1 surge, 2×2 sway–yaw)."""
     c = np.cos(q[2])
@@ -102,7 +102,7 @@ def mass_solve(theta, q, rhs, out):
     _to_earth(c, s, a0 / theta[0], (theta[4] * a1 - theta[2] * a2) / det, (-theta[3] * a1 + theta[1] * a2) / det, out)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def regressor(q, qd, x1, x2, Y):
     """Y[3, 16] = Y(q, q̇, x1, x2): column k is J times the body-frame contribution of θ_k."""
     c = np.cos(q[2])
