@@ -5,42 +5,44 @@
     p̄_i = k_p ḡ_i − q̇_i*,  p̄̇_i = k_p ḡ̇_i − q̈_i*
     τ_i = −k_s s̄_i − k_g ḡ_i + G − Y_i(q_i, q̇_i, p̄̇_i, p̄_i) θ̄_i,   G = 0
     θ̄̇_i = Γ_i Y_iᵀ s̄_i,  Γ_i = γ I (decision 2)
+
+Vectors are 3-tuples (see :mod:`etc_marl.vec3`); θ̄_i is read in place from ``T[r, o:o+p]``.
 """
 
 from numba import njit
 
-from .dynamics import coriolis_apply, mass_apply, regressor
+from . import vec3
+from .dynamics import coriolis_mul, mass_mul, regressor3
 
 
 @njit(cache=True, inline="always")
-def sliding_terms(gb, gbd, qd_i, qsd, qsdd, kp, sb, pb, pbd):
-    """s̄_i, p̄_i, p̄̇_i [n] from ḡ_i, ḡ̇_i, q̇_i and the reference velocity/acceleration."""
-    for k in range(gb.shape[0]):
-        sb[k] = qd_i[k] - qsd[k] + kp * gb[k]
-        pb[k] = kp * gb[k] - qsd[k]
-        pbd[k] = kp * gbd[k] - qsdd[k]
+def sliding_terms(gb, gbd, qdi, qsd, qsdd, kp):
+    """(s̄_i, p̄_i, p̄̇_i) from ḡ_i, ḡ̇_i, q̇_i and the reference velocity/acceleration."""
+    sb = vec3.axpy(kp, gb, vec3.sub(qdi, qsd))
+    pb = vec3.axpy(kp, gb, vec3.scale(-1.0, qsd))
+    pbd = vec3.axpy(kp, gbd, vec3.scale(-1.0, qsdd))
+    return sb, pb, pbd
 
 
 @njit(cache=True, inline="always")
-def control_input(model, theta_bar, q_i, qd_i, sb, gb, pb, pbd, ks, kg, tmp_m, tmp_c, tau):
-    """τ_i [n] of eq:Control input with tracking: Y θ̄ = M̄ p̄̇ + C̄ p̄ with M̄, C̄ built from θ̄ (A3)."""
-    mass_apply(model, theta_bar, q_i, pbd, tmp_m)
-    coriolis_apply(model, theta_bar, q_i, qd_i, pb, tmp_c)
-    for k in range(sb.shape[0]):
-        tau[k] = -ks * sb[k] - kg * gb[k] - tmp_m[k] - tmp_c[k]
+def control_input(model, T, r, o, qi, qdi, sb, gb, pb, pbd, ks, kg):
+    """τ_i of eq:Control input with tracking: Y θ̄ = M̄ p̄̇ + C̄ p̄ with M̄, C̄ built from θ̄ (A3)."""
+    y_theta = vec3.add(mass_mul(model, T, r, o, qi, pbd), coriolis_mul(model, T, r, o, qi, qdi, pb))
+    return vec3.sub(vec3.scale(-1.0, vec3.axpy(ks, sb, vec3.scale(kg, gb))), y_theta)
 
 
 @njit(cache=True, inline="always")
-def adaptation_rate(model, gamma, q_i, qd_i, pbd, pb, sb, Y, theta_dot):
-    """θ̄̇_i = γ Yᵀ s̄_i [p] (eq:Calcul dot(Theta)-1); Y [n, p] is scratch."""
-    p = theta_dot.shape[0]
+def adaptation_rate(model, gamma, qi, qdi, pbd, pb, sb, Y, out, r, o):
+    """out[r, o:o+p] = θ̄̇_i = γ Yᵀ s̄_i (eq:Calcul dot(Theta)-1); Y [n, p] is scratch."""
+    p = Y.shape[1]
     if gamma == 0.0:
         for m in range(p):
-            theta_dot[m] = 0.0
+            out[r, o + m] = 0.0
         return
-    regressor(model, q_i, qd_i, pbd, pb, Y)
+    regressor3(model, qi, qdi, pbd, pb, Y)
+    n = Y.shape[0]
     for m in range(p):
         acc = 0.0
-        for k in range(sb.shape[0]):
+        for k in range(n):
             acc += Y[k, m] * sb[k]
-        theta_dot[m] = gamma * acc
+        out[r, o + m] = gamma * acc

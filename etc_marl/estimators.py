@@ -14,44 +14,45 @@ are equal, so the simulator keeps one estimate per agent — exact, not an appro
 
 from numba import njit
 
-from .dynamics import coriolis_apply, mass_apply, mass_solve, regressor
+from . import vec3
+from .dynamics import coriolis_mul, mass_div, mass_mul, regressor3
 
 CONSTANT, ACCURATE = 0, 1
 ESTIMATOR_ID = {"constant": CONSTANT, "accurate": ACCURATE}
 
 
 @njit(cache=True, inline="always")
-def accurate_estimator_rhs(model, theta_hat, theta_msg, qh, qhd, qs, qsd, qsdd, kp, kg, ks, k0, gamma,
-                           eh, ehd, mh, mhd, tmp_a, tmp_b, tmp_c, Y, qhdd, theta_hat_dot):
-    """q̂̈_j [n] and θ̂̇_j [p] of the accurate estimator of agent j (q̂, q̂̇ [n]; q_j*, q̇*, q̈* [n]).
+def accurate_estimator_rhs(model, Xb, i, THH, THM, thm_row, qh, qhd, qs, qsd, qsdd, kp, kg, ks, k0, gamma, Y,
+                           out, QHD):
+    """Accurate estimator of agent i: writes q̂̈_i to out[i, QHD:] and θ̂̇_i to out[i, THH:].
 
-    As printed, the estimator's model M̂, Ĉ is built from θ̄_j(t_{j,k}) — the θ̄ of the last message,
-    ``theta_msg`` (eq:ModeleLineaire) — while τ̂'s compensation term Y θ̂ uses the adapted θ̂
-    (eq:Accurate estim. command-1). Both are equal when adaptation is off (γ = 0, the default).
-    eh, ehd, mh, mhd, tmp_a, tmp_b, tmp_c [n] and Y [n, p] are scratch. With k₀ = 0 (formation only)
-    q̇* = q̈* = 0 and m̂ = 0, as the paper states.
+    As printed, the estimator's model M̂, Ĉ is built from θ̄_i(t_{i,k}) — the θ̄ of the last message,
+    ``THM[thm_row]`` (eq:ModeleLineaire) — while τ̂'s compensation term Y θ̂ uses the adapted θ̂ read from
+    ``Xb[i, THH:]`` (eq:Accurate estim. command-1). Both are equal when adaptation is off (γ = 0, the
+    default). qh, qhd (q̂_i, q̂̇_i) and qs, qsd, qsdd (q_i*, q̇*, q̈*) are 3-tuples. With k₀ = 0 (formation
+    only) q̇* = q̈* = 0 and m̂ = 0, as the paper states.
     """
-    n = qh.shape[0]
     c = kp * k0
+    eh = vec3.sub(qh, qs)
+    ehd = vec3.sub(qhd, qsd)
+    mh = vec3.sub(vec3.scale(c, eh), qsd)
+    mhd = vec3.sub(vec3.scale(c, ehd), qsdd)
+    y_theta = vec3.add(mass_mul(model, Xb, i, THH, qh, mhd), coriolis_mul(model, Xb, i, THH, qh, qhd, mh))
+    sh = vec3.axpy(c, eh, ehd)  # ε̂̇ + k_p k₀ ε̂
+    tau_hat = vec3.sub(vec3.sub(vec3.scale(-ks, sh), vec3.scale(kg * k0, eh)), y_theta)
+    # M̂ q̂̈ = τ̂ − Ĉ q̂̇ with M̂, Ĉ from the message's θ̄
+    acc = mass_div(model, THM, thm_row, 0, qh, vec3.sub(tau_hat, coriolis_mul(model, THM, thm_row, 0, qh, qhd, qhd)))
+    n = Y.shape[0]
+    p = Y.shape[1]
     for k in range(n):
-        eh[k] = qh[k] - qs[k]
-        ehd[k] = qhd[k] - qsd[k]
-        mh[k] = c * eh[k] - qsd[k]
-        mhd[k] = c * ehd[k] - qsdd[k]
-    mass_apply(model, theta_hat, qh, mhd, tmp_a)            # Y θ̂ = M̂(θ̂) m̂̇ + Ĉ(θ̂) m̂ ...
-    coriolis_apply(model, theta_hat, qh, qhd, mh, tmp_b)    # ...
-    coriolis_apply(model, theta_msg, qh, qhd, qhd, tmp_c)   # Ĉ q̂̇ of the estimator's own dynamics
-    for k in range(n):
-        tmp_c[k] = -ks * (ehd[k] + c * eh[k]) - kg * k0 * eh[k] - tmp_a[k] - tmp_b[k] - tmp_c[k]
-    mass_solve(model, theta_msg, qh, tmp_c, qhdd)           # M̂ q̂̈ = τ̂ − Ĉ q̂̇
-    p = theta_hat_dot.shape[0]
+        out[i, QHD + k] = acc[k]
     if gamma == 0.0:
         for m in range(p):
-            theta_hat_dot[m] = 0.0
+            out[i, THH + m] = 0.0
         return
-    regressor(model, qh, qhd, mhd, mh, Y)
+    regressor3(model, qh, qhd, mhd, mh, Y)
     for m in range(p):
-        acc = 0.0
+        a = 0.0
         for k in range(n):
-            acc += Y[k, m] * (ehd[k] + c * eh[k])
-        theta_hat_dot[m] = gamma * acc
+            a += Y[k, m] * sh[k]
+        out[i, THH + m] = gamma * a

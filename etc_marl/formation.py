@@ -73,20 +73,26 @@ def potential_energy_episode(q, offsets, edge_i, edge_j, edge_w):
 
 
 @njit(cache=True, inline="always")
-def formation_gradient_bar(i, q, qd, qh, qhd, offsets, nbr_ptr, nbr_idx, nbr_w, k0, eps_i, epsd_i, gb, gbd):
-    """ḡ_i (eq:gibar) and its time derivative for agent i, from its own state and its estimates of its
-    neighbours: r̄_ij = q_i − q̂_j, dr̄_ij = q̇_i − q̂̇_j (eq:Calcul_bar(gi)), plus k₀ ε_i for tracking.
+def formation_gradient_bar(i, Xb, n, QH, QHD, qi, qdi, offsets, nbr_ptr, nbr_idx, nbr_w, k0, eps_i, epsd_i):
+    """(ḡ_i, ḡ̇_i) as 3-tuples (eq:gibar and its time derivative) for agent i, from its own state and its
+    estimates of its neighbours: r̄_ij = q_i − q̂_j, dr̄_ij = q̇_i − q̂̇_j (eq:Calcul_bar(gi)), plus k₀ ε_i.
 
-    q, qd, qh, qhd: [N, n] (true states and the shared estimates q̂_j); eps_i, epsd_i: ε_i and ε̇_i [n];
-    writes gb, gbd [n].
+    Xb [N, S] holds the shared estimates q̂_j, q̂̇_j at columns QH, QHD; qi, qdi, eps_i, epsd_i are 3-tuples.
     """
-    n = q.shape[1]
-    for k in range(n):
-        gb[k] = k0 * eps_i[k]
-        gbd[k] = k0 * epsd_i[k]
+    g0 = k0 * eps_i[0]
+    g1 = k0 * eps_i[1]
+    g2 = k0 * eps_i[2]
+    d0 = k0 * epsd_i[0]
+    d1 = k0 * epsd_i[1]
+    d2 = k0 * epsd_i[2]
     for e in range(nbr_ptr[i], nbr_ptr[i + 1]):
         j = nbr_idx[e]
         w = nbr_w[e]
-        for k in range(n):
-            gb[k] += w * (q[i, k] - qh[j, k] - (offsets[i, k] - offsets[j, k]))
-            gbd[k] += w * (qd[i, k] - qhd[j, k])
+        g0 += w * (qi[0] - Xb[j, QH] - (offsets[i, 0] - offsets[j, 0]))
+        g1 += w * (qi[1] - Xb[j, QH + 1] - (offsets[i, 1] - offsets[j, 1]))
+        d0 += w * (qdi[0] - Xb[j, QHD])
+        d1 += w * (qdi[1] - Xb[j, QHD + 1])
+        if n == 3:
+            g2 += w * (qi[2] - Xb[j, QH + 2] - (offsets[i, 2] - offsets[j, 2]))
+            d2 += w * (qdi[2] - Xb[j, QHD + 2])
+    return (g0, g1, g2), (d0, d1, d2)

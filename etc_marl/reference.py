@@ -5,6 +5,8 @@ ship). Decision 7 reads it as the velocity with q₁*(0) = q₁(0) ("velocity" m
 reads the same vector as q₁*(t) itself. Agent i tracks q_i* = q₁* + p_i − p₁ (Table of notations).
 """
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -14,36 +16,36 @@ OMEGA = 0.4
 
 
 @njit(cache=True, inline="always")
-def reference_eval(mode, t, q1s0, out):
-    """Write q₁*(t), q̇₁*(t), q̈₁*(t) into out[0], out[1], out[2] (out: [3, n], n = 2 or 3).
+def reference3(mode, t, Q0, b, n):
+    """(q₁*(t), q̇₁*(t), q̈₁*(t)) as 3-tuples; q₁*(0) = Q0[b, :n] in velocity mode.
 
-    ``mode`` FORMATION_ONLY gives q₁* = q1s0 and zero derivatives (k₀ = 0: no reference is used).
+    ``mode`` FORMATION_ONLY gives q₁* = q₁*(0) and zero derivatives (k₀ = 0: no reference is used).
+    The third component (heading) is zeroed for n = 2.
     """
-    n = out.shape[1]
-    s = np.sin(OMEGA * t)
-    c = np.cos(OMEGA * t)
+    q0 = (Q0[b, 0], Q0[b, 1], Q0[b, 2] if n == 3 else 0.0)
+    h = 1.0 if n == 3 else 0.0
     if mode == VELOCITY:
-        # ∫ q̇₁* from 0: [10(1 − cos 0.4t), 10 sin 0.4t, 0.2 t²]
-        pos = (10.0 * (1.0 - c), 10.0 * s, 0.2 * t * t)
-        vel = (4.0 * s, 4.0 * c, 0.4 * t)
-        acc = (1.6 * c, -1.6 * s, 0.4)
-        for k in range(n):
-            out[0, k] = q1s0[k] + pos[k]
-            out[1, k] = vel[k]
-            out[2, k] = acc[k]
-    elif mode == POSITION:
-        pos = (4.0 * s, 4.0 * c, 0.4 * t)
-        vel = (1.6 * c, -1.6 * s, 0.4)
-        acc = (-0.64 * s, -0.64 * c, 0.0)
-        for k in range(n):
-            out[0, k] = pos[k]
-            out[1, k] = vel[k]
-            out[2, k] = acc[k]
-    else:
-        for k in range(n):
-            out[0, k] = q1s0[k]
-            out[1, k] = 0.0
-            out[2, k] = 0.0
+        s = math.sin(OMEGA * t)
+        c = math.cos(OMEGA * t)
+        # ∫₀ᵗ q̇₁* = [10(1 − cos 0.4t), 10 sin 0.4t, 0.2 t²]
+        return ((q0[0] + 10.0 * (1.0 - c), q0[1] + 10.0 * s, q0[2] + h * 0.2 * t * t),
+                (4.0 * s, 4.0 * c, h * 0.4 * t), (1.6 * c, -1.6 * s, h * 0.4))
+    if mode == POSITION:
+        s = math.sin(OMEGA * t)
+        c = math.cos(OMEGA * t)
+        return ((4.0 * s, 4.0 * c, h * 0.4 * t), (1.6 * c, -1.6 * s, h * 0.4), (-0.64 * s, -0.64 * c, 0.0))
+    return (q0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+
+
+@njit(cache=True)
+def reference_eval(mode, t, q1s0, out):
+    """Write q₁*(t), q̇₁*(t), q̈₁*(t) into out[0], out[1], out[2] (out: [3, n]; q1s0 [n])."""
+    n = out.shape[1]
+    pos, vel, acc = reference3(mode, t, q1s0.reshape(1, -1), 0, n)
+    for k in range(n):
+        out[0, k] = pos[k]
+        out[1, k] = vel[k]
+        out[2, k] = acc[k]
 
 
 def reference_trajectory(mode: str | None, t: np.ndarray, q1s0: np.ndarray) -> tuple[np.ndarray, ...]:

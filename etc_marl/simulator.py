@@ -80,6 +80,8 @@ class BatchSimulator:
         self.offsets = sc.array("offsets")
         self.theta_nominal = mod.THETA_NOMINAL.copy()
         self.theta_min, self.theta_max = theta_bounds(self.theta_nominal)
+        # true agents use θ_nominal (decision 4), one row per agent
+        self._theta_true = np.ascontiguousarray(np.broadcast_to(self.theta_nominal, (N, p)))
         self.alpha_M = float(sc.alpha.max())
         g = sc.gains
         prm = np.zeros(kn.N_PRM)
@@ -274,9 +276,9 @@ class BatchSimulator:
         self.last_perturbation = d  # [B, N, n], the slot's d (a view: copy to keep)
         t0 = self.slot * self.dt
         t1 = (self.slot + 1) * self.dt
-        W, V, YS, REF = self._scratch
-        self._kernel(self.X, self.theta_msg, bc, d, t0, t1, self.q1s0, self.offsets, self.theta_nominal, self.theta_min,
-                     self.theta_max, self._graph_t, self._prm, self._iprm, W, V, YS, REF, self.P, self.eps0,
+        W, YS = self._scratch
+        self._kernel(self.X, self.theta_msg, bc, d, t0, t1, self.q1s0, self.offsets, self._theta_true,
+                     self.theta_min, self.theta_max, self._graph_t, self._prm, self._iprm, W, YS, self.P, self.eps0,
                      self.gbar, self.sbar, self.sides, self.diverged)
         self.delivered = bc  # [B, N] the messages actually sent in this slot
         self.messages += bc
@@ -295,6 +297,6 @@ class BatchSimulator:
 
     def observe_now(self) -> None:
         """Recompute P, ‖ε₀‖, ḡ, s̄ and the sides at the current time from X (after editing X by hand)."""
-        W, V, YS, REF = self._scratch
+        W, YS = self._scratch
         kn.observe(self.X, self.t, self.q1s0, self.offsets, self.theta_min, self.theta_max, self._graph_t,
-                   self._prm, self._iprm, V, YS, REF, self.P, self.eps0, self.gbar, self.sbar, self.sides)
+                   self._prm, self._iprm, YS, self.P, self.eps0, self.gbar, self.sbar, self.sides)

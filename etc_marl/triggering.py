@@ -20,7 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .dynamics import regressor
+from . import vec3
+from .dynamics import regressor3
 
 LHS1, RHS1, LHS2, RHS2 = 0, 1, 2, 3
 #: A4 bounds: θ_min, θ_max = θ_nominal (1 ∓ THETA_BOUND) (decision 3).
@@ -35,59 +36,44 @@ def theta_bounds(theta_nominal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 @njit(cache=True, inline="always")
-def trigger_sides(model, i, q, qd, theta_bar, qh, qhd, gb, sb, pb, pbd, qsd, nbr_ptr, nbr_idx, nbr_w,
-                  theta_min, theta_max, kp, kg, ks, b, kM, kC, alpha_M, eta, eta2, Y, out):
-    """The four sides of Theorem 1's conditions for agent i, written to out[4].
+def trigger_sides(model, i, Xb, n, p, qi, qdi, gb, sb, pb, pbd, qsd, nbr_ptr, nbr_idx, nbr_w,
+                  theta_min, theta_max, kp, kg, ks, b, kM, kC, alpha_M, eta, eta2, Y, out, r):
+    """The four sides of Theorem 1's conditions for agent i, written to out[r, 0:4].
 
-    q, qd, qh, qhd: [N, n]; theta_bar: [N, p]; gb, sb, pb, pbd, qsd: agent i's ḡ, s̄, p̄, p̄̇, q̇_i* [n];
-    theta_min/max: [p]; Y: [n, p] scratch.
+    Xb [N, S] is the episode's state (θ̄_i at column 2n, q̂ at 2n + p, q̂̇ at 3n + p); qi, qdi, gb, sb, pb,
+    pbd, qsd (q_i, q̇_i, ḡ_i, s̄_i, p̄_i, p̄̇_i, q̇_i*) are 3-tuples; theta_min/max [p]; Y [n, p] scratch.
     """
-    n = q.shape[1]
-    p = theta_bar.shape[1]
-    e2 = 0.0
-    ed2 = 0.0
-    s2 = 0.0
-    g2 = 0.0
-    v2 = 0.0
-    qd2 = 0.0
-    qhd2 = 0.0
-    for k in range(n):
-        e = qh[i, k] - q[i, k]
-        ed = qhd[i, k] - qd[i, k]
-        e2 += e * e
-        ed2 += ed * ed
-        s2 += sb[k] * sb[k]
-        g2 += gb[k] * gb[k]
-        dv = qd[i, k] - qsd[k]
-        v2 += dv * dv
-        qd2 += qd[i, k] * qd[i, k]
-        qhd2 += qhd[i, k] * qhd[i, k]
+    TH = 2 * n
+    QH = 2 * n + p
+    QHD = 3 * n + p
+    e = vec3.sub(vec3.load(Xb, i, QH, n), qi)       # e_i^i = q̂_i − q_i
+    qhdi = vec3.load(Xb, i, QHD, n)
+    ed = vec3.sub(qhdi, qdi)                        # ė_i^i = q̂̇_i − q̇_i (decision 10)
+    e2 = vec3.dot(e, e)
+    dv = vec3.sub(qdi, qsd)
     # Σ_j k_ji (‖q̂̇_j^i‖ + η₂)²: agent i's estimates of its neighbours' velocities (K symmetric)
     sk = 0.0
     for e_ in range(nbr_ptr[i], nbr_ptr[i + 1]):
-        j = nbr_idx[e_]
-        vj = 0.0
-        for k in range(n):
-            vj += qhd[j, k] * qhd[j, k]
-        a = math.sqrt(vj) + eta2
+        a = vec3.norm(vec3.load(Xb, nbr_idx[e_], QHD, n)) + eta2
         sk += nbr_w[e_] * a * a
-    # w = ‖ |Y_i| Δθ_i,max ‖ (eq:Deltatheta)
-    regressor(model, q[i], qd[i], pbd, pb, Y)
+    # w = ‖ |Y_i| Δθ_i,max ‖ with Y_i = Y(q_i, q̇_i, p̄̇_i, p̄_i) (eq:Deltatheta)
+    regressor3(model, qi, qdi, pbd, pb, Y)
     w2 = 0.0
     for k in range(n):
         acc = 0.0
         for m in range(p):
-            d1 = abs(theta_bar[i, m] - theta_min[m])
-            d2 = abs(theta_bar[i, m] - theta_max[m])
+            th = Xb[i, TH + m]
+            d1 = abs(th - theta_min[m])
+            d2 = abs(th - theta_max[m])
             acc += abs(Y[k, m]) * (d1 if d1 > d2 else d2)
         w2 += acc * acc
     ke = ks * kp * kp + kg * kp + kg / b
     aM2 = alpha_M * alpha_M
-    out[LHS1] = ks * s2 + kp * kg * g2 + eta
-    out[RHS1] = (aM2 * (ke * e2 + kp * kM * ed2) + alpha_M * kC * kC * kp * e2 * sk + kg * b * v2
-                 + kp * math.sqrt(e2) * (aM2 * (1.0 + w2) + w2 / (1.0 + w2)))
-    out[LHS2] = math.sqrt(qd2)
-    out[RHS2] = math.sqrt(qhd2) + eta2
+    out[r, LHS1] = ks * vec3.dot(sb, sb) + kp * kg * vec3.dot(gb, gb) + eta
+    out[r, RHS1] = (aM2 * (ke * e2 + kp * kM * vec3.dot(ed, ed)) + alpha_M * kC * kC * kp * e2 * sk
+                    + kg * b * vec3.dot(dv, dv) + kp * math.sqrt(e2) * (aM2 * (1.0 + w2) + w2 / (1.0 + w2)))
+    out[r, LHS2] = vec3.norm(qdi)
+    out[r, RHS2] = vec3.norm(qhdi) + eta2
 
 
 def trigger_condition(sides: np.ndarray, eta_shift: np.ndarray | float = 0.0) -> np.ndarray:

@@ -1,12 +1,15 @@
 """Euler-Lagrange agent models M(q) q̈ + C(q, q̇) q̇ + G = τ + d (eq: System dynamique Lagrange), G = 0.
 
-Each model is a module of per-agent numba functions (``mass_apply``, ``coriolis_apply``, ``mass_solve``,
-``regressor``) and constants (``N_DIM``, ``N_PARAMS``, ``THETA_NOMINAL``). The functions below dispatch
-on an integer model id so that one compiled kernel serves both models.
+Each model is a module of per-agent numba functions on 3-tuples (``mass_mul``, ``coriolis_mul``,
+``mass_div``, ``regressor``) and constants (``N_DIM``, ``N_PARAMS``, ``THETA_NOMINAL``). The functions
+here dispatch on an integer model id so that one compiled kernel serves both models; the ``*_apply`` /
+``mass_solve`` forms take and return plain arrays, for use from Python and tests.
 """
 
+import numpy as np
 from numba import njit
 
+from .. import vec3
 from . import double_integrator, surface_ship
 
 DI, SS = 0, 1
@@ -14,42 +17,65 @@ MODEL_ID = {"DI": DI, "SS": SS}
 MODELS = {"DI": double_integrator, "SS": surface_ship}
 
 
-def theta_nominal(model: str):
+def theta_nominal(model: str) -> np.ndarray:
     """θ_nominal of a model, shape [p] (a copy)."""
     return MODELS[model].THETA_NOMINAL.copy()
 
 
 @njit(cache=True, inline="always")
-def mass_apply(model, theta, q, x, out):
-    """out = M(q) x with M built from θ (eq:Prop. Yi)."""
+def mass_mul(model, T, r, o, q, x):
+    """M(q) x with M built from θ = T[r, o:o+p] (eq:Prop. Yi)."""
     if model == DI:
-        double_integrator.mass_apply(theta, q, x, out)
-    else:
-        surface_ship.mass_apply(theta, q, x, out)
+        return double_integrator.mass_mul(T, r, o, q, x)
+    return surface_ship.mass_mul(T, r, o, q, x)
 
 
 @njit(cache=True, inline="always")
-def coriolis_apply(model, theta, q, qd, y, out):
-    """out = C(q, q̇) y with C built from θ."""
+def coriolis_mul(model, T, r, o, q, qd, y):
+    """C(q, q̇) y with C built from θ = T[r, o:o+p]."""
     if model == DI:
-        double_integrator.coriolis_apply(theta, q, qd, y, out)
-    else:
-        surface_ship.coriolis_apply(theta, q, qd, y, out)
+        return double_integrator.coriolis_mul(T, r, o, q, qd, y)
+    return surface_ship.coriolis_mul(T, r, o, q, qd, y)
 
 
 @njit(cache=True, inline="always")
-def mass_solve(model, theta, q, rhs, out):
-    """out = M(q)⁻¹ rhs."""
+def mass_div(model, T, r, o, q, rhs):
+    """M(q)⁻¹ rhs."""
     if model == DI:
-        double_integrator.mass_solve(theta, q, rhs, out)
-    else:
-        surface_ship.mass_solve(theta, q, rhs, out)
+        return double_integrator.mass_div(T, r, o, q, rhs)
+    return surface_ship.mass_div(T, r, o, q, rhs)
 
 
 @njit(cache=True, inline="always")
-def regressor(model, q, qd, x1, x2, Y):
-    """Y[n, p] = Y(q, q̇, x1, x2) (A3)."""
+def regressor3(model, q, qd, x1, x2, Y):
+    """Y[n, p] = Y(q, q̇, x1, x2) (A3) for 3-tuple arguments."""
     if model == DI:
         double_integrator.regressor(q, qd, x1, x2, Y)
     else:
         surface_ship.regressor(q, qd, x1, x2, Y)
+
+
+# -- array forms, for Python and tests -----------------------------------------------------------------
+@njit(cache=True)
+def mass_apply(model, theta, q, x, out):
+    """out = M(q) x for arrays (θ [p], q, x, out [n])."""
+    vec3.to_array(mass_mul(model, theta.reshape(1, -1), 0, 0, vec3.from_array(q), vec3.from_array(x)), out)
+
+
+@njit(cache=True)
+def coriolis_apply(model, theta, q, qd, y, out):
+    """out = C(q, q̇) y for arrays."""
+    vec3.to_array(coriolis_mul(model, theta.reshape(1, -1), 0, 0, vec3.from_array(q), vec3.from_array(qd),
+                               vec3.from_array(y)), out)
+
+
+@njit(cache=True)
+def mass_solve(model, theta, q, rhs, out):
+    """out = M(q)⁻¹ rhs for arrays."""
+    vec3.to_array(mass_div(model, theta.reshape(1, -1), 0, 0, vec3.from_array(q), vec3.from_array(rhs)), out)
+
+
+@njit(cache=True)
+def regressor(model, q, qd, x1, x2, Y):
+    """Y[n, p] = Y(q, q̇, x1, x2) for arrays."""
+    regressor3(model, vec3.from_array(q), vec3.from_array(qd), vec3.from_array(x1), vec3.from_array(x2), Y)
