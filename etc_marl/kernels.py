@@ -122,10 +122,12 @@ def _observe_episode(b, X, t, Q0, offsets, theta_min, theta_max, graph, prm, ipr
 
 
 @njit(cache=True)
-def _episode_slot(b, X, theta_msg, broadcast, d, t0, t1, Q0, offsets, theta_true, theta_min, theta_max,
+def _episode_slot(b, X, theta_msg, broadcast, d, T0, T1, active, Q0, offsets, theta_true, theta_min, theta_max,
                   graph, prm, iprm, W, YS, P, eps0, gbar, sbar, sides, diverged):
-    if diverged[b]:
+    if diverged[b] or not active[b]:
         return
+    t0 = T0[b]
+    t1 = T1[b]
     N = X.shape[1]
     S = X.shape[2]
     n = offsets.shape[1]
@@ -189,32 +191,33 @@ def _episode_slot(b, X, theta_msg, broadcast, d, t0, t1, Q0, offsets, theta_true
 
 
 @njit(cache=True)
-def slot_serial(X, theta_msg, broadcast, d, t0, t1, Q0, offsets, theta_true, theta_min, theta_max, graph, prm,
+def slot_serial(X, theta_msg, broadcast, d, T0, T1, active, Q0, offsets, theta_true, theta_min, theta_max, graph, prm,
                 iprm, W, YS, P, eps0, gbar, sbar, sides, diverged):
-    """One slot of every episode, one after the other. Shapes: X [B, N, S], theta_msg [B, N, p],
-    broadcast [B, N] (bool), d [B, N, n], Q0 [B, n] (q₁*(0)), theta_true [N, p]; outputs P, eps0 [B],
+    """One slot of every active episode, one after the other. Shapes: X [B, N, S], theta_msg [B, N, p],
+    broadcast [B, N] (bool), d [B, N, n], T0, T1 [B] (each episode's slot start and end: episodes keep
+    their own clocks), active [B] (bool), Q0 [B, n] (q₁*(0)), theta_true [N, p]; outputs P, eps0 [B],
     gbar, sbar [B, N, n], sides [B, N, 4], diverged [B]."""
     for b in range(X.shape[0]):
-        _episode_slot(b, X, theta_msg, broadcast, d, t0, t1, Q0, offsets, theta_true, theta_min, theta_max,
+        _episode_slot(b, X, theta_msg, broadcast, d, T0, T1, active, Q0, offsets, theta_true, theta_min, theta_max,
                       graph, prm, iprm, W, YS, P, eps0, gbar, sbar, sides, diverged)
 
 
 @njit(cache=True, parallel=True)
-def slot_parallel(X, theta_msg, broadcast, d, t0, t1, Q0, offsets, theta_true, theta_min, theta_max, graph,
+def slot_parallel(X, theta_msg, broadcast, d, T0, T1, active, Q0, offsets, theta_true, theta_min, theta_max, graph,
                   prm, iprm, W, YS, P, eps0, gbar, sbar, sides, diverged):
     """As :func:`slot_serial`, episodes spread over threads with ``prange``."""
     for b in prange(X.shape[0]):
-        _episode_slot(b, X, theta_msg, broadcast, d, t0, t1, Q0, offsets, theta_true, theta_min, theta_max,
+        _episode_slot(b, X, theta_msg, broadcast, d, T0, T1, active, Q0, offsets, theta_true, theta_min, theta_max,
                       graph, prm, iprm, W, YS, P, eps0, gbar, sbar, sides, diverged)
 
 
 @njit(cache=True)
-def observe(X, t, Q0, offsets, theta_min, theta_max, graph, prm, iprm, YS, P, eps0, gbar, sbar, sides):
-    """P, ‖ε₀‖, ḡ, s̄ and Theorem 1's sides of every episode at time t, without integrating."""
+def observe(X, T, Q0, offsets, theta_min, theta_max, graph, prm, iprm, YS, P, eps0, gbar, sbar, sides):
+    """P, ‖ε₀‖, ḡ, s̄ and Theorem 1's sides of every episode at its time T[b], without integrating."""
     n = offsets.shape[1]
     p = theta_min.shape[0]
     for b in range(X.shape[0]):
-        _observe_episode(b, X, t, Q0, offsets, theta_min, theta_max, graph, prm, iprm, n, p, YS,
+        _observe_episode(b, X, T[b], Q0, offsets, theta_min, theta_max, graph, prm, iprm, n, p, YS,
                          P, eps0, gbar, sbar, sides)
 
 

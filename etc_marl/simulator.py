@@ -117,12 +117,14 @@ class BatchSimulator:
         self.diverged = np.zeros(B, dtype=np.bool_)
         self.messages = np.zeros((B, N), dtype=np.int64)
         self.last_broadcast = np.zeros((B, N), dtype=np.int64)
-        self.slot = 0
-        self._rngs: list[np.random.Generator] = []
+        self.slots = np.zeros(B, dtype=np.int64)  # each episode's clock, in slots
+        self.seeds: list[int] = [0] * B
+        self._rngs: list[np.random.Generator | None] = [None] * B
         self._d = np.zeros((B, _CHUNK, N, n))
-        self._d_pos = _CHUNK
+        self._d_pos = np.full(B, _CHUNK, dtype=np.int64)
         self._zero_d = np.zeros((B, N, n))
-        self._needs_reset = True
+        self._arange = np.arange(B)
+        self._started = np.zeros(B, dtype=np.bool_)
 
     # -- views of the state ----------------------------------------------------------------------------
     @property
@@ -159,13 +161,26 @@ class BatchSimulator:
         return self.X[:, :, 4 * n + p:4 * n + 2 * p]
 
     @property
+    def slot(self) -> int:
+        """The common slot of the episodes (they move in lockstep unless reset one by one: see ``slots``)."""
+        if self.slots.min() != self.slots.max():
+            raise RuntimeError("the episodes are at different slots (partial resets): read sim.slots")
+        return int(self.slots[0])
+
+    @property
     def t(self) -> float:
-        """Time of the next slot's start (= time of the latest outputs)."""
+        """Time of the next slot's start (= time of the latest outputs), common to the episodes."""
         return self.slot * self.dt
 
     @property
+    def episode_done(self) -> np.ndarray:
+        """[B] bool: the episode has reached T (diverged episodes are flagged in ``diverged``)."""
+        return self.slots >= self.num_slots
+
+    @property
     def done(self) -> bool:
-        return self.slot >= self.num_slots
+        """Every episode has reached T."""
+        return bool(np.all(self.slots >= self.num_slots))
 
     def estimation_errors(self) -> tuple[np.ndarray, np.ndarray]:
         """(e_i^i, ė_i^i) = (q̂_i − q_i, q̂̇_i − q̇_i), each [B, N, n]."""
@@ -178,60 +193,77 @@ class BatchSimulator:
         ref = np.zeros((3, self.n))
         mode = int(self._iprm[kn.REF_MODE])
         qs = np.empty((self.B, self.N, self.n))
+        qsd = np.empty((self.B, self.N, self.n))
         for b in range(self.B):  # not on the hot path: used by plots and observations of tracking
-            reference_eval(mode, self.t, self.q1s0[b], ref)
+            reference_eval(mode, self.slots[b] * self.dt, self.q1s0[b], ref)
             qs[b] = ref[0] + self.offsets - self.offsets[0]
-        qsd = np.broadcast_to(ref[1], qs.shape).copy()
+            qsd[b] = ref[1]
         return qs, qsd
 
     # -- episode control -------------------------------------------------------------------------------
-    def reset(self, seed: int | Sequence[int] | None = None, *, initial_positions: np.ndarray | None = None,
+    def reset(self, seed: int | Sequence[int] | None = None, *, episodes: Sequence[int] | np.ndarray | None = None,
+              initial_positions: np.ndarray | None = None,
               initial_velocities: np.ndarray | None = None) -> StepResult:
-        """Start B new episodes: draw θ̄(0), broadcast from every agent at t = 0 and integrate slot 0.
+        """Start new episodes: draw θ̄(0), broadcast from every agent at t = 0 and integrate slot 0.
 
         Args:
-            seed: one int (episode b gets seed + b), B ints, or None (fresh entropy).
-            initial_positions / initial_velocities: optional [B, N, n] (or [N, n]) overriding the scenario's.
+            seed: one int (the k-th reset episode gets seed + k), one int per reset episode, or None
+                (fresh entropy).
+            episodes: indices of the episodes to restart (default all); the others keep their state and
+                clock (an autoresetting vector env restarts finished episodes this way).
+            initial_positions / initial_velocities: optional [N, n] or [len(episodes), N, n] overriding the
+                scenario's.
         """
-        B, N, n, p = self.B, self.N, self.n, self.p
+        N, n, p = self.N, self.n, self.p
+        idx = self._arange if episodes is None else np.unique(np.asarray(episodes, dtype=np.int64))
+        if idx.size == 0 or idx.min() < 0 or idx.max() >= self.B:
+            raise ValueError(f"episodes: got {episodes!r}, expected indices in [0, {self.B})")
+        k = idx.size
         if seed is None:
-            seeds = np.random.SeedSequence().generate_state(B).tolist()
+            seeds = np.random.SeedSequence().generate_state(k).tolist()
         elif isinstance(seed, int | np.integer):
-            seeds = [int(seed) + b for b in range(B)]
+            seeds = [int(seed) + j for j in range(k)]
         else:
             seeds = [int(s) for s in seed]
-            if len(seeds) != B:
-                raise ValueError(f"seed: got {len(seeds)} seeds, expected {B} (one per episode) or one int")
-        self.seeds = seeds
-        self._rngs = [np.random.default_rng(s) for s in seeds]
+            if len(seeds) != k:
+                raise ValueError(f"seed: got {len(seeds)} seeds, expected {k} (one per episode) or one int")
         sc = self.scenario
         q0 = sc.array("initial_positions") if initial_positions is None else np.asarray(initial_positions, float)
-        qd0 = sc.array("initial_velocities") if initial_velocities is None else np.asarray(initial_velocities, float)
+        qd0 = (sc.array("initial_velocities") if initial_velocities is None
+               else np.asarray(initial_velocities, float))
         for name, arr in (("initial_positions", q0), ("initial_velocities", qd0)):
-            if arr.shape not in ((N, n), (B, N, n)) or not np.all(np.isfinite(arr)):
-                raise ValueError(f"{name}: got shape {arr.shape}, expected finite [{N}, {n}] or [{B}, {N}, {n}]")
+            if arr.shape not in ((N, n), (k, N, n)) or not np.all(np.isfinite(arr)):
+                raise ValueError(f"{name}: got shape {arr.shape}, expected finite [{N}, {n}] or [{k}, {N}, {n}]")
+        for b, s in zip(idx.tolist(), seeds, strict=True):
+            self.seeds[b] = s
+            self._rngs[b] = np.random.default_rng(s)
         X = self.X
-        X[:] = 0.0
-        X[:, :, 0:n] = q0
-        X[:, :, n:2 * n] = qd0
-        X[:, :, 2 * n:2 * n + p] = self._draw_theta_bar0()
+        X[idx] = 0.0
+        X[idx, :, 0:n] = q0
+        X[idx, :, n:2 * n] = qd0
+        X[idx, :, 2 * n:2 * n + p] = self._draw_theta_bar0(idx)
         # decision 7: q₁*(0) = q₁(0) in velocity mode
-        self.q1s0[:] = X[:, 0, 0:n]
-        self.diverged[:] = False
-        self.messages[:] = 0
-        self.last_broadcast[:] = 0
-        self.slot = 0
-        self._d_pos = _CHUNK
-        self._needs_reset = False
-        return self.step(np.ones((B, N), dtype=np.bool_))
+        self.q1s0[idx] = X[idx, 0, 0:n]
+        self.diverged[idx] = False
+        self.messages[idx] = 0
+        self.last_broadcast[idx] = 0
+        self.slots[idx] = 0
+        self._d_pos[idx] = _CHUNK
+        self._started[idx] = True
+        bc = np.zeros((self.B, N), dtype=np.bool_)
+        bc[idx] = True
+        active = np.zeros(self.B, dtype=np.bool_)
+        active[idx] = True
+        return self._advance(bc, active)
 
-    def _draw_theta_bar0(self) -> np.ndarray:
-        """θ̄_i(0) = θ_nominal ⊙ (1 + level·Ξ_i), Ξ iid ±1 from each episode's generator [B, N, p]."""
+    def _draw_theta_bar0(self, idx: np.ndarray) -> np.ndarray:
+        """θ̄_i(0) = θ_nominal ⊙ (1 + level·Ξ_i), Ξ iid ±1 from each episode's generator [len(idx), N, p]."""
         level = self.scenario.mismatch
-        theta = np.broadcast_to(self.theta_nominal, (self.B, self.N, self.p)).copy()
+        theta = np.broadcast_to(self.theta_nominal, (idx.size, self.N, self.p)).copy()
         if level == 0.0:
             return theta
-        for b, rng in enumerate(self._rngs):
+        for b, e in enumerate(idx.tolist()):
+            rng = self._rngs[e]
             if self.scenario.model == "SS":
                 # the paper's Ξ^M, Ξ^C, Ξ^D: three 3×3 matrices per agent, mapped onto the 16 parameters
                 xi = rng.choice(np.array([-1.0, 1.0]), size=(self.N, 3, 3, 3))
@@ -242,27 +274,31 @@ class BatchSimulator:
             theta[b] *= 1.0 + level * signs
         return theta
 
-    def _perturbation(self) -> np.ndarray:
-        """This slot's d [B, N, n], components iid U(−Dmax/√3, Dmax/√3) (decision 6)."""
+    def _perturbation(self, active: np.ndarray) -> np.ndarray:
+        """This slot's d [B, N, n], components iid U(−Dmax/√3, Dmax/√3) (decision 6), for the active
+        episodes (each episode reads its own stream, so skipping or restarting others changes nothing)."""
         if self._d_half == 0.0:
             return self._zero_d
-        if self._d_pos == _CHUNK:
-            h = self._d_half
-            for b, rng in enumerate(self._rngs):  # once per _CHUNK slots, not per step
-                self._d[b] = rng.uniform(-h, h, size=(_CHUNK, self.N, self.n))
-            self._d_pos = 0
-        d = self._d[:, self._d_pos]
-        self._d_pos += 1
+        pos = self._d_pos
+        refill = np.flatnonzero(active & (pos == _CHUNK))
+        h = self._d_half
+        for b in refill.tolist():  # once per _CHUNK slots of an episode, not per step
+            self._d[b] = self._rngs[b].uniform(-h, h, size=(_CHUNK, self.N, self.n))
+        pos[refill] = 0
+        d = self._d[self._arange, np.minimum(pos, _CHUNK - 1)]
+        pos[active] += 1
         return d
 
     def step(self, broadcast: np.ndarray) -> StepResult:
-        """Advance every episode by one slot with the broadcast decisions ``broadcast`` [B, N].
+        """Advance every running episode by one slot with the broadcast decisions ``broadcast`` [B, N].
 
-        A diverged episode does not move and sends nothing.
+        Episodes that reached T are left as they are (reset them); a diverged episode does not move and
+        sends nothing.
         """
-        if self._needs_reset:
+        if not np.all(self._started):
             raise RuntimeError("call reset() before step()")
-        if self.done:
+        running = self.slots < self.num_slots
+        if not running.any():
             raise RuntimeError(f"the episodes are over (T = {self.scenario.T} s, {self.num_slots} slots): reset()")
         bc = np.asarray(broadcast)
         if bc.shape != (self.B, self.N):
@@ -271,20 +307,23 @@ class BatchSimulator:
             if not np.all((bc == 0) | (bc == 1)):
                 raise ValueError(f"broadcast: got values {np.unique(bc)[:5]}, expected 0/1 or booleans")
             bc = bc.astype(np.bool_)
-        bc = bc & ~self.diverged[:, None]
-        d = self._perturbation()
-        self.last_perturbation = d  # [B, N, n], the slot's d (a view: copy to keep)
-        t0 = self.slot * self.dt
-        t1 = (self.slot + 1) * self.dt
+        return self._advance(bc, running)
+
+    def _advance(self, bc: np.ndarray, active: np.ndarray) -> StepResult:
+        bc = bc & (active & ~self.diverged)[:, None]
+        d = self._perturbation(active)
+        self.last_perturbation = d  # [B, N, n], the slot's d
+        T0 = self.slots * self.dt
+        T1 = (self.slots + 1) * self.dt
         W, YS = self._scratch
-        self._kernel(self.X, self.theta_msg, bc, d, t0, t1, self.q1s0, self.offsets, self._theta_true,
+        self._kernel(self.X, self.theta_msg, bc, d, T0, T1, active, self.q1s0, self.offsets, self._theta_true,
                      self.theta_min, self.theta_max, self._graph_t, self._prm, self._iprm, W, YS, self.P, self.eps0,
                      self.gbar, self.sbar, self.sides, self.diverged)
         self.delivered = bc  # [B, N] the messages actually sent in this slot
         self.messages += bc
-        self.last_broadcast[bc] = self.slot
-        self.slot += 1
-        return StepResult(t1, self.P, self.eps0, bc.sum(axis=1), self.diverged)
+        self.last_broadcast[bc] = np.broadcast_to(self.slots[:, None], bc.shape)[bc]
+        self.slots[active] += 1
+        return StepResult(float(T1.max()), self.P, self.eps0, bc.sum(axis=1), self.diverged)
 
     # -- Theorem 1 -------------------------------------------------------------------------------------
     def trigger(self, eta: np.ndarray | float | None = None) -> np.ndarray:
@@ -295,8 +334,12 @@ class BatchSimulator:
         shift = 0.0 if eta is None else np.asarray(eta, dtype=np.float64) - self.scenario.trigger.eta
         return trigger_condition(self.sides, shift) & ~self.diverged[:, None]
 
+    def since_last_broadcast(self) -> np.ndarray:
+        """[B, N] slots since each agent's last broadcast (0 right after one)."""
+        return self.slots[:, None] - 1 - self.last_broadcast
+
     def observe_now(self) -> None:
         """Recompute P, ‖ε₀‖, ḡ, s̄ and the sides at the current time from X (after editing X by hand)."""
         W, YS = self._scratch
-        kn.observe(self.X, self.t, self.q1s0, self.offsets, self.theta_min, self.theta_max, self._graph_t,
+        kn.observe(self.X, self.slots * self.dt, self.q1s0, self.offsets, self.theta_min, self.theta_max, self._graph_t,
                    self._prm, self._iprm, YS, self.P, self.eps0, self.gbar, self.sbar, self.sides)

@@ -1,0 +1,106 @@
+"""The local view: what agent i itself can compute in the paper's distributed setting.
+
+One place that the environments, the baselines and exported learned policies all read. Vectors are
+padded to 3 components (the DI's third is 0) so that one layout — and one policy — serves both models.
+
+| slice   | field            | meaning                                                             |
+|---------|------------------|---------------------------------------------------------------------|
+| 0:3     | ``e``            | e_i^i = q̂_i − q_i, own estimation error (eq:EstimError)            |
+| 3:6     | ``e_dot``        | ė_i^i = q̂̇_i − q̇_i                                                 |
+| 6:9     | ``g_bar``        | ḡ_i (eq:gibar)                                                      |
+| 9:12    | ``s_bar``        | s̄_i (eq:Sibar)                                                      |
+| 12:15   | ``v_err``        | q̇_i − q̇_i*                                                          |
+| 15:18   | ``eps``          | ε_i = q_i − q_i* (0 without a reference)                            |
+| 18      | ``lhs1``         | k_s s̄ᵀs̄ + k_p k_g ḡᵀḡ + η (Theorem 1, condition (1), left side)    |
+| 19      | ``rhs1``         | its right side                                                      |
+| 20      | ``lhs2``         | ‖q̇_i‖ (condition (2), left side)                                   |
+| 21      | ``rhs2``         | ‖q̂̇_i‖ + η₂                                                          |
+| 22      | ``margin1``      | rhs1 − lhs1: condition (1) holds iff ≥ 0                            |
+| 23      | ``margin2``      | lhs2 − rhs2: condition (2) holds iff ≥ 0                            |
+| 24      | ``since``        | slots since agent i's last broadcast                                |
+
+Nothing here comes from another agent's true state, and there is no episode clock (a trigger that
+knows when the episode ends could game P(q,T); a real radio has no episode end).
+
+Normalisation ``"symlog"`` maps each entry x to sign(x)·log(1 + |x|), so one policy can learn on both
+the DI's and the ship's scales; it is odd and increasing, so the margins keep their sign and Theorem 1
+can still be decided from the normalised observation exactly. ``"none"`` leaves the raw values.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+FIELDS: tuple[tuple[str, int], ...] = (
+    ("e", 3), ("e_dot", 3), ("g_bar", 3), ("s_bar", 3), ("v_err", 3), ("eps", 3),
+    ("lhs1", 1), ("rhs1", 1), ("lhs2", 1), ("rhs2", 1), ("margin1", 1), ("margin2", 1), ("since", 1),
+)
+SLICES: dict[str, slice] = {}
+_o = 0
+for _name, _w in FIELDS:
+    SLICES[_name] = slice(_o, _o + _w)
+    _o += _w
+OBS_DIM: int = _o
+NORMALIZATIONS = ("symlog", "none")
+#: Layout version written into exported policies: a policy trained on another layout is refused.
+LAYOUT_VERSION = 1
+
+
+def layout() -> dict:
+    """The layout as plain data (for sidecars and docs): field → [start, stop]."""
+    return {"version": LAYOUT_VERSION, "dim": OBS_DIM,
+            "fields": {k: [s.start, s.stop] for k, s in SLICES.items()}}
+
+
+def symlog(x: np.ndarray) -> np.ndarray:
+    return np.sign(x) * np.log1p(np.abs(x))
+
+
+def check_normalization(value: str) -> str:
+    if value not in NORMALIZATIONS:
+        raise ValueError(f"obs_normalization: got {value!r}, expected one of {NORMALIZATIONS}")
+    return value
+
+
+def local_observations(sim, normalization: str = "symlog", out: np.ndarray | None = None) -> np.ndarray:
+    """Every agent's local view [B, N, OBS_DIM] (float32) from a BatchSimulator at its current time."""
+    B, N, n = sim.B, sim.N, sim.n
+    raw = np.zeros((B, N, OBS_DIM))
+    e, ed = sim.estimation_errors()
+    raw[..., 0:n] = e
+    raw[..., 3:3 + n] = ed
+    raw[..., 6:6 + n] = sim.gbar
+    raw[..., 9:9 + n] = sim.sbar
+    if sim.scenario.reference is None:
+        raw[..., 12:12 + n] = sim.qd
+    else:
+        qs, qsd = sim.reference()
+        raw[..., 12:12 + n] = sim.qd - qsd
+        raw[..., 15:15 + n] = sim.q - qs
+    sides = sim.sides
+    raw[..., 18:22] = sides
+    raw[..., 22] = sides[..., 1] - sides[..., 0]
+    raw[..., 23] = sides[..., 2] - sides[..., 3]
+    raw[..., 24] = sim.since_last_broadcast()
+    if normalization == "symlog":
+        raw = symlog(raw)
+    if out is None:
+        return raw.astype(np.float32)
+    out[...] = raw
+    return out
+
+
+def trigger_from_observation(obs: np.ndarray, eta_shift: np.ndarray | float = 0.0,
+                             normalization: str = "symlog") -> np.ndarray:
+    """Theorem 1's decision from observations [..., OBS_DIM] → bool [...].
+
+    ``eta_shift`` (raw units, η' − η) moves condition (1)'s threshold; with a shift the margin is first
+    mapped back to raw units.
+    """
+    m1 = obs[..., SLICES["margin1"].start].astype(np.float64)
+    m2 = obs[..., SLICES["margin2"].start]
+    if np.any(np.asarray(eta_shift) != 0.0):
+        if normalization == "symlog":
+            m1 = np.sign(m1) * np.expm1(np.abs(m1))
+        m1 = m1 - eta_shift
+    return (m1 >= 0.0) | (m2 >= 0.0)
