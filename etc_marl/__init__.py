@@ -20,3 +20,26 @@ __all__ = [
     "resolve_scenario",
 ]
 __version__ = "0.1.0"
+
+
+def _register() -> None:
+    """Register the Gymnasium id (and the PettingZoo one where PettingZoo has a registry)."""
+    import gymnasium
+
+    if "etc_marl/Formation-v0" not in gymnasium.registry:
+        gymnasium.register(id="etc_marl/Formation-v0", entry_point="etc_marl.envs.gym_env:FormationGymEnv",
+                           vector_entry_point="etc_marl.envs.gym_env:FormationVectorEnv")
+    try:
+        import pettingzoo
+    except ImportError:  # pragma: no cover
+        return
+    register = getattr(pettingzoo, "register", None)
+    if register is not None:
+        for kind, fn in (("parallel", "parallel_env"), ("aec", "env")):
+            try:
+                register(kind, "etc_marl/formation_v0", entry_point=f"etc_marl.envs.formation_v0:{fn}")
+            except Exception:  # already registered, or another registry signature: the module import still works
+                pass
+
+
+_register()

@@ -84,10 +84,16 @@ def local_observations(sim, normalization: str = "symlog", out: np.ndarray | Non
     raw[..., 24] = sim.since_last_broadcast()
     if normalization == "symlog":
         raw = symlog(raw)
-    if out is None:
-        return raw.astype(np.float32)
-    out[...] = raw
-    return out
+    obs = raw.astype(np.float32) if out is None else out
+    if out is not None:
+        out[...] = raw
+    # A negative margin too small for float32 would become −0.0, which compares ≥ 0: keep it negative so
+    # that Theorem 1 decided from the observation is exactly the simulator's decision.
+    m = raw[..., 22:24]
+    lost = (m < 0.0) & (obs[..., 22:24] == 0.0)
+    if lost.any():
+        obs[..., 22:24][lost] = -np.float32(1e-45)
+    return obs
 
 
 def trigger_from_observation(obs: np.ndarray, eta_shift: np.ndarray | float = 0.0,

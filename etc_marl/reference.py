@@ -48,6 +48,23 @@ def reference_eval(mode, t, q1s0, out):
         out[2, k] = acc[k]
 
 
+def reference_batch(mode: str | None, t: np.ndarray, q1s0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(q₁*(t_b), q̇₁*(t_b)) for per-episode times t [B] and starts q1s0 [B, n] → two arrays [B, n]."""
+    t = np.asarray(t, dtype=np.float64)
+    n = q1s0.shape[1]
+    if mode is None:
+        return q1s0.copy(), np.zeros_like(q1s0)
+    s = np.sin(OMEGA * t)
+    c = np.cos(OMEGA * t)
+    if mode == "velocity":
+        pos = q1s0 + np.stack([10.0 * (1.0 - c), 10.0 * s, 0.2 * t * t], axis=-1)[:, :n]
+        vel = np.stack([4.0 * s, 4.0 * c, 0.4 * t], axis=-1)[:, :n]
+    else:
+        pos = np.stack([4.0 * s, 4.0 * c, 0.4 * t], axis=-1)[:, :n]
+        vel = np.stack([1.6 * c, -1.6 * s, np.full_like(t, 0.4)], axis=-1)[:, :n]
+    return pos, vel
+
+
 def reference_trajectory(mode: str | None, t: np.ndarray, q1s0: np.ndarray) -> tuple[np.ndarray, ...]:
     """Vectorised q₁*, q̇₁*, q̈₁* at times t [T] for a start q1s0 [n] → three arrays [T, n]."""
     t = np.atleast_1d(np.asarray(t, dtype=np.float64))

@@ -28,7 +28,7 @@ from . import kernels as kn
 from .dynamics import MODEL_ID, MODELS, surface_ship
 from .estimators import ESTIMATOR_ID
 from .formation import Graph
-from .reference import FORMATION_ONLY, MODE_ID
+from .reference import FORMATION_ONLY, MODE_ID, reference_batch
 from .scenario import Scenario, resolve_scenario
 from .triggering import convergence_bound, theta_bounds, trigger_condition
 
@@ -188,16 +188,10 @@ class BatchSimulator:
 
     def reference(self) -> tuple[np.ndarray, np.ndarray]:
         """(q_i*, q̇_i*) at the current time, each [B, N, n] (zeros and q1s0-based for formation only)."""
-        from .reference import reference_eval
-
-        ref = np.zeros((3, self.n))
-        mode = int(self._iprm[kn.REF_MODE])
-        qs = np.empty((self.B, self.N, self.n))
-        qsd = np.empty((self.B, self.N, self.n))
-        for b in range(self.B):  # not on the hot path: used by plots and observations of tracking
-            reference_eval(mode, self.slots[b] * self.dt, self.q1s0[b], ref)
-            qs[b] = ref[0] + self.offsets - self.offsets[0]
-            qsd[b] = ref[1]
+        mode = None if self.scenario.reference is None else self.scenario.reference.mode
+        q1s, q1sd = reference_batch(mode, self.slots * self.dt, self.q1s0)
+        qs = q1s[:, None, :] + (self.offsets - self.offsets[0])
+        qsd = np.broadcast_to(q1sd[:, None, :], qs.shape).copy()
         return qs, qsd
 
     # -- episode control -------------------------------------------------------------------------------

@@ -1,0 +1,201 @@
+"""The logic every environment form shares: B episodes of the batched simulator seen as N agents each.
+
+Actions, observations, rewards, termination and infos are computed here once, on arrays ``[B, N]`` and
+``[B, N, OBS_DIM]``; the PettingZoo ParallelEnv (B = 1), the Gymnasium env and vector env, and the
+stable-baselines3 VecEnv are thin adapters around :class:`FormationBatch`.
+
+Reward (default, ``reward_mode="team"``, the same for every agent):
+
+    r_t = −(w_P·P(q, t+Δt) + w_ε·Σ_i k₀‖ε_i‖²)·Δt − λ·(messages in the slot)/N
+
+``reward_mode="local"`` gives agent i its share −(w_P·P_i + w_ε·k₀‖ε_i‖²)·Δt − λ·m_i/N with
+P_i = ½ Σ_j k_ij‖r_ij − r*_ij‖², so the shares add up to the team reward. An episode that diverges ends
+with ``terminated`` and ``−divergence_penalty`` added to its last reward.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..metrics import r_com
+from ..observation import OBS_DIM, check_normalization, local_observations
+from ..reference import reference_batch
+from ..scenario import Scenario, resolve_scenario
+from ..simulator import DEFAULT_BOUND, BatchSimulator
+
+ACTION_MODES = ("broadcast", "eta")
+REWARD_MODES = ("team", "local")
+
+
+class FormationBatch:
+    """B episodes × N agents: validated actions in, observations/rewards/flags out.
+
+    Args:
+        scenario: preset name, Scenario or scenario file.
+        num_envs: B.
+        action_mode: ``"broadcast"`` (0/1 per agent) or ``"eta"`` (η of Theorem 1's condition (1) in
+            [0, eta_max] per agent, after which the condition decides).
+        reward_mode: ``"team"`` or ``"local"``.
+        w_P, w_eps, lam: reward weights (see the module docstring).
+        eta_max: upper bound of the eta action (default 10·max(η, 1)).
+        obs_normalization: ``"symlog"`` or ``"none"``.
+        divergence_penalty: subtracted from the reward of the slot an episode diverges in.
+        max_cycles: decisions per episode (default and maximum T/Δt − 1: slot 0 belongs to reset).
+        bound: |state| beyond which an episode diverges.
+    """
+
+    def __init__(self, scenario: Scenario | str | Path = "di-formation", num_envs: int = 1, *,
+                 action_mode: str = "broadcast", reward_mode: str = "team", w_P: float = 1.0, w_eps: float = 1.0,
+                 lam: float = 0.01, eta_max: float | None = None, obs_normalization: str = "symlog",
+                 divergence_penalty: float = 100.0, max_cycles: int | None = None, bound: float = DEFAULT_BOUND):
+        sc = resolve_scenario(scenario)
+        if action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode: got {action_mode!r}, expected one of {ACTION_MODES}")
+        if reward_mode not in REWARD_MODES:
+            raise ValueError(f"reward_mode: got {reward_mode!r}, expected one of {REWARD_MODES}")
+        for name, value in (("w_P", w_P), ("w_eps", w_eps), ("lam", lam), ("divergence_penalty", divergence_penalty)):
+            if not np.isfinite(value) or value < 0:
+                raise ValueError(f"{name}: got {value!r}, expected a finite number >= 0")
+        limit = sc.num_slots - 1
+        if max_cycles is None:
+            max_cycles = limit
+        if not isinstance(max_cycles, int | np.integer) or not 1 <= max_cycles <= limit:
+            raise ValueError(f"max_cycles: got {max_cycles!r}, expected an integer in [1, T/dt - 1 = {limit}]")
+        self.scenario = sc
+        self.sim = BatchSimulator(sc, num_envs, bound=bound)
+        self.B, self.N = self.sim.B, self.sim.N
+        self.action_mode = action_mode
+        self.reward_mode = reward_mode
+        self.w_P, self.w_eps, self.lam = float(w_P), float(w_eps), float(lam)
+        self.eta_max = float(eta_max if eta_max is not None else 10.0 * max(sc.trigger.eta, 1.0))
+        if not np.isfinite(self.eta_max) or self.eta_max <= 0:
+            raise ValueError(f"eta_max: got {eta_max!r}, expected a finite number > 0")
+        self.obs_normalization = check_normalization(obs_normalization)
+        self.divergence_penalty = float(divergence_penalty)
+        self.max_cycles = int(max_cycles)
+        self.steps = np.zeros(self.B, dtype=np.int64)
+        self.obs_dim = OBS_DIM
+        g = self.sim.graph
+        # P_i = ½ Σ_j k_ij ‖·‖²: half of each edge's energy to each end
+        self._share = np.zeros((g.num_edges, self.N))
+        self._share[np.arange(g.num_edges), g.edge_i] = 0.5
+        self._share[np.arange(g.num_edges), g.edge_j] = 0.5
+
+    # -- actions ---------------------------------------------------------------------------------------
+    def check_actions(self, actions: np.ndarray, names: list[str] | None = None) -> np.ndarray:
+        """Validate actions [B, N] (eta mode also [B, N, 1]); return them as bool (broadcast) or float η.
+
+        Raises ValueError naming the agent, the value and the expected space.
+        """
+        a = np.asarray(actions)
+        B, N = self.B, self.N
+        if self.action_mode == "eta" and a.shape == (B, N, 1):
+            a = a[..., 0]
+        if a.shape != (B, N):
+            raise ValueError(f"actions: got shape {a.shape}, expected [{B}, {N}] ({self._space_text()})")
+
+        def who(idx) -> str:
+            b, i = (int(x) for x in idx)
+            agent = names[i] if names is not None else f"agent {i}"
+            return agent if B == 1 else f"{agent} of episode {b}"
+
+        if self.action_mode == "broadcast":
+            if a.dtype.kind == "b":
+                return a.astype(np.bool_)
+            if a.dtype.kind not in "iu":
+                raise ValueError(f"action of {who((0, 0))}: got {a.flat[0]!r} of dtype {a.dtype}, "
+                                 f"expected an integer in {{0, 1}} ({self._space_text()})")
+            bad = np.argwhere((a != 0) & (a != 1))
+            if bad.size:
+                raise ValueError(f"action of {who(bad[0])}: got {a[tuple(bad[0])]!r}, expected 0 or 1 "
+                                 f"({self._space_text()})")
+            return a.astype(np.bool_)
+        if a.dtype.kind not in "fiu":
+            raise ValueError(f"actions: got dtype {a.dtype}, expected floats ({self._space_text()})")
+        a = a.astype(np.float64)
+        bad = np.argwhere(~np.isfinite(a) | (a < 0.0) | (a > self.eta_max))
+        if bad.size:
+            raise ValueError(f"action of {who(bad[0])}: got eta = {a[tuple(bad[0])]!r}, expected a finite value "
+                             f"in [0, {self.eta_max}] ({self._space_text()})")
+        return a
+
+    def _space_text(self) -> str:
+        return "Discrete(2): 1 = broadcast" if self.action_mode == "broadcast" else f"Box(0, {self.eta_max}, (1,))"
+
+    # -- episode control -------------------------------------------------------------------------------
+    def reset(self, seed: int | list[int] | None = None, episodes: np.ndarray | None = None) -> np.ndarray:
+        """Start episodes (all, or the indices ``episodes``); returns observations [B, N, OBS_DIM]."""
+        self.sim.reset(seed, episodes=episodes)
+        if episodes is None:
+            self.steps[:] = 0
+        else:
+            self.steps[episodes] = 0
+        return self.observations()
+
+    def step(self, decisions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """One slot for every episode with already validated ``decisions`` (from :meth:`check_actions`).
+
+        Returns observations [B, N, D], rewards [B, N], terminated [B], truncated [B].
+        """
+        sim = self.sim
+        if self.action_mode == "eta":
+            bc = sim.trigger(eta=decisions)
+        else:
+            bc = decisions
+        was_diverged = sim.diverged.copy()
+        sim.step(bc)
+        self.steps += 1
+        rewards = self.rewards()
+        newly = sim.diverged & ~was_diverged
+        rewards[newly] -= self.divergence_penalty
+        terminated = sim.diverged.copy()
+        truncated = (self.steps >= self.max_cycles) & ~terminated
+        return self.observations(), rewards, terminated, truncated
+
+    # -- outputs ---------------------------------------------------------------------------------------
+    def observations(self) -> np.ndarray:
+        return local_observations(self.sim, self.obs_normalization)
+
+    def tracking_errors(self) -> np.ndarray:
+        """ε_i = q_i − q_i* [B, N, n] (zeros without a reference)."""
+        sim = self.sim
+        if self.scenario.reference is None:
+            return np.zeros_like(sim.q)
+        q1s, _ = reference_batch(self.scenario.reference.mode, sim.slots * sim.dt, sim.q1s0)
+        return sim.q - (q1s[:, None, :] + (sim.offsets - sim.offsets[0]))
+
+    def rewards(self) -> np.ndarray:
+        """This slot's rewards [B, N] (team or local, without the divergence penalty)."""
+        sim = self.sim
+        sc = self.scenario
+        k0 = sc.gains.k0
+        eps2 = np.sum(self.tracking_errors() ** 2, axis=-1) * k0 if k0 > 0 else np.zeros((self.B, self.N))
+        msgs = sim.delivered.astype(np.float64)
+        if self.reward_mode == "team":
+            r = -(self.w_P * sim.P + self.w_eps * eps2.sum(axis=1)) * sim.dt - self.lam * msgs.sum(axis=1) / self.N
+            return np.repeat(r[:, None], self.N, axis=1)
+        g = sim.graph
+        dev = (sim.q[:, g.edge_i] - sim.q[:, g.edge_j]) - (sim.offsets[g.edge_i] - sim.offsets[g.edge_j])
+        Pi = (g.edge_w * np.sum(dev * dev, axis=-1)) @ self._share
+        return -(self.w_P * Pi + self.w_eps * eps2) * sim.dt - self.lam * msgs / self.N
+
+    def agent_infos(self, b: int) -> list[dict]:
+        """The infos of episode b's agents."""
+        sim = self.sim
+        sides = sim.sides[b]
+        rc = float(r_com(sim.messages[b].sum(), self.N, self.scenario.num_slots))
+        return [{"broadcast": bool(sim.delivered[b, i]), "P": float(sim.P[b]), "messages": int(sim.messages[b, i]),
+                 "r_com": rc, "margin1": float(sides[i, 1] - sides[i, 0]), "margin2": float(sides[i, 2] - sides[i, 3]),
+                 "diverged": bool(sim.diverged[b])} for i in range(self.N)]
+
+    def state(self, b: int = 0) -> np.ndarray:
+        """Global state of episode b for centralised critics: every agent's (q, q̇, q̂, q̂̇), P (float32)."""
+        sim = self.sim
+        parts = [sim.q[b], sim.qd[b], sim.q_hat[b], sim.qd_hat[b]]
+        return np.concatenate([np.concatenate(parts, axis=-1).ravel(), [sim.P[b]]]).astype(np.float32)
+
+    @property
+    def state_dim(self) -> int:
+        return self.N * 4 * self.sim.n + 1
