@@ -104,11 +104,11 @@ class FormationParallelEnv(ParallelEnv, EzPickle):
         self.max_cycles = self.core.max_cycles
         self.state_space = spaces.Box(-np.inf, np.inf, (self.core.state_dim,), np.float32)
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019 - one space object per agent, as PettingZoo expects
+    @functools.cache  # noqa: B019 - one space object per agent, as PettingZoo expects
     def observation_space(self, agent: str) -> spaces.Box:
         return spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float32)
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019
+    @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Space:
         if self.core.action_mode == "broadcast":
             return spaces.Discrete(2)

@@ -6,9 +6,10 @@ runs B such episodes in one batched simulator (:class:`FormationVectorEnv`).
 
 | | |
 |---|---|
-| Action space | ``MultiBinary(N)`` (``action_mode="broadcast"``: 1 = agent i broadcasts) or ``Box(0, eta_max, (N,))`` (``"eta"``) |
-| Observation space | ``Box(-1000, 1000, (N·25,))`` with symlog normalisation (±3.4e38 with ``"none"``): the N local views of :mod:`etc_marl.observation`, agent-major |
-| Reward | the team reward of :mod:`etc_marl.envs.formation_v0` (with ``reward_mode="local"``, the sum of the shares — the same number) |
+| Action space | ``MultiBinary(N)`` (``"broadcast"``: 1 = agent i broadcasts) or ``Box(0, eta_max, (N,))`` (``"eta"``) |
+| Observation space | ``Box(-1000, 1000, (N·25,))`` with symlog normalisation (±3.4e38 with ``"none"``): the N |
+| | local views of :mod:`etc_marl.observation`, agent-major |
+| Reward | the team reward of :mod:`etc_marl.envs.formation_v0` (``reward_mode="local"``: the sum of the shares) |
 | Termination | divergence (``info["diverged"]``), with −``divergence_penalty`` |
 | Truncation | after ``max_cycles`` steps (default T/Δt − 1: slot 0 belongs to ``reset``) |
 
@@ -70,8 +71,10 @@ class FormationGymEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        # every draw flows from the seed: the episode's seed comes from the env's seeded np_random
-        obs = self.core.reset(int(self.np_random.integers(2**63)))
+        # reset(seed=s) runs the episode of seed s — the same as formation_v0 and the vector env's first
+        # episode; later unseeded resets draw their seeds from np_random, seeded by s
+        episode_seed = seed if seed is not None else int(self.np_random.integers(2**63))
+        obs = self.core.reset(int(episode_seed))
         self._started = True
         if self._renderer is not None:
             self._renderer.reset()
