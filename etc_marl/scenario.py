@@ -384,7 +384,8 @@ def _check_graph(K: np.ndarray) -> None:
     asym = np.abs(K - K.T)
     if asym.max() > 1e-12 * max(1.0, np.abs(K).max()):
         i, j = np.unravel_index(np.argmax(asym), K.shape)
-        raise ScenarioError("K", K.tolist(), f"a symmetric matrix (K[{i}][{j}] = {K[i, j]} but K[{j}][{i}] = {K[j, i]})")
+        raise ScenarioError("K", K.tolist(),
+                            f"a symmetric matrix (K[{i}][{j}] = {K[i, j]} but K[{j}][{i}] = {K[j, i]})")
     if np.any(np.diag(K) != 0.0):
         i = int(np.flatnonzero(np.diag(K))[0])
         raise ScenarioError("K", K.tolist(), f"a zero diagonal (K[{i}][{i}] = {K[i, i]})")
