@@ -1,0 +1,112 @@
+"""A trained triggering policy as plain numpy: an SB3 PPO actor exported by :mod:`etc_marl.training`.
+
+A policy is two files side by side: ``NAME.npz`` (the actor's layers ``W0, b0, W1, b1, …`` — the last pair
+is the action head — and, for the eta mode, ``log_std``) and ``NAME.json`` (the sidecar: scenario,
+observation layout and normalisation, action mode, λ, η_max, training seed, command, git revision, time).
+It runs without torch, batched: observations ``[B, N, OBS_DIM]`` in, actions ``[B, N]`` out.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..observation import layout
+from ..scenario import Scenario
+from .base import BasePolicy
+
+ACTIVATIONS = {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0)}
+SIDECAR_KEYS = ("format", "action_mode", "obs_normalization", "obs_layout", "activation", "lam", "eta_max",
+                "scenario", "seed")
+FORMAT = "etc_marl-policy-v1"
+
+
+class LearnedPolicy(BasePolicy):
+    """A numpy MLP actor loaded from ``path`` (.npz, with its .json sidecar next to it).
+
+    Args:
+        path: the .npz file (or its stem).
+        deterministic: argmax of the logits (broadcast mode) / the mean η (eta mode); otherwise sampled.
+        seed: seed of the sampling stream (reset() reseeds it from the evaluation's seed when None).
+    """
+
+    name = "learned"
+
+    def __init__(self, path: str | Path, deterministic: bool = True, seed: int | None = None):
+        path = Path(path)
+        if path.suffix != ".npz":
+            path = path.with_suffix(".npz")
+        side = path.with_suffix(".json")
+        for p in (path, side):
+            if not p.exists():
+                raise FileNotFoundError(f"policy file {p} not found (a learned policy is NAME.npz + NAME.json)")
+        try:
+            meta = json.loads(side.read_text())
+        except json.JSONDecodeError as err:
+            raise ValueError(f"policy sidecar {side}: not valid JSON ({err})") from None
+        missing = [k for k in SIDECAR_KEYS if k not in meta]
+        if missing:
+            raise ValueError(f"policy sidecar {side}: missing field(s) {missing}, expected {list(SIDECAR_KEYS)}")
+        if meta["format"] != FORMAT:
+            raise ValueError(f"policy sidecar {side}: field 'format' is {meta['format']!r}, expected {FORMAT!r}")
+        if meta["obs_layout"] != layout():
+            raise ValueError(f"policy sidecar {side}: field 'obs_layout' is {meta['obs_layout']}, which does not "
+                             f"match this version's observation layout {layout()}: retrain or export again")
+        if meta["action_mode"] not in ("broadcast", "eta"):
+            raise ValueError(f"policy sidecar {side}: field 'action_mode' is {meta['action_mode']!r}, "
+                             "expected 'broadcast' or 'eta'")
+        if meta["activation"] not in ACTIVATIONS:
+            raise ValueError(f"policy sidecar {side}: field 'activation' is {meta['activation']!r}, expected one "
+                             f"of {sorted(ACTIVATIONS)}")
+        super().__init__(meta["obs_normalization"])
+        self.meta = meta
+        self.path = path
+        self.action_mode = meta["action_mode"]
+        self.eta_max = float(meta["eta_max"])
+        self.lam = float(meta["lam"])
+        self.tag = path.stem
+        with np.load(path) as z:
+            k = 0
+            self.layers: list[tuple[np.ndarray, np.ndarray]] = []
+            while f"W{k}" in z:
+                self.layers.append((z[f"W{k}"].astype(np.float64), z[f"b{k}"].astype(np.float64)))
+                k += 1
+            self.log_std = z["log_std"].astype(np.float64) if "log_std" in z else None
+        if not self.layers or self.layers[0][0].shape[1] != layout()["dim"]:
+            raise ValueError(f"policy weights {path}: first layer takes {self.layers[0][0].shape[1] if self.layers else 0} "
+                             f"inputs, expected the observation's {layout()['dim']}")
+        self._act = ACTIVATIONS[meta["activation"]]
+        self.deterministic = deterministic
+        self._seed = seed
+        self._rng = np.random.default_rng(seed)
+
+    @property
+    def knob(self) -> float:
+        return self.lam
+
+    def reset(self, num_episodes: int, scenario: Scenario, seed: int | None = None) -> None:
+        super().reset(num_episodes, scenario, seed)
+        if self._seed is None:
+            self._rng = np.random.default_rng(None if seed is None else [seed, 0x1EA2])
+
+    def head(self, obs: np.ndarray) -> np.ndarray:
+        """The action head's output: logits [..., 2] (broadcast) or the mean η [..., 1] (eta)."""
+        x = obs.astype(np.float64)
+        for W, b in self.layers[:-1]:
+            x = self._act(x @ W.T + b)
+        W, b = self.layers[-1]
+        return x @ W.T + b
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        out = self.head(obs)
+        if self.action_mode == "broadcast":
+            if self.deterministic:
+                return out[..., 1] > out[..., 0]
+            p1 = 1.0 / (1.0 + np.exp(out[..., 0] - out[..., 1]))
+            return self._rng.random(p1.shape) < p1
+        mean = out[..., 0]
+        if not self.deterministic:
+            mean = mean + np.exp(self.log_std[0]) * self._rng.standard_normal(mean.shape)
+        return np.clip(mean, 0.0, self.eta_max)  # SB3 clips Box actions to the space the same way

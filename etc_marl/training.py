@@ -1,0 +1,208 @@
+"""Train triggering policies with stable-baselines3 PPO on :class:`SharedPolicyVecEnv` (needs the rl extra).
+
+``train(...)`` (``etc-marl train``) runs PPO with parameter sharing over the agents and batched episodes,
+with ``torch.set_num_threads(1)`` (2-core machines), TensorBoard logs in ``OUT/tb``, a progress line,
+periodic evaluation on held-out seeds (``OUT/eval.csv``), checkpoints written atomically
+(``OUT/checkpoint.zip`` + ``OUT/state.json``: a ``kill -9`` leaves the last complete one) and ``resume``
+continuing from the checkpoint's step count. At the end the actor is exported to ``OUT/policy.npz`` with
+its sidecar ``OUT/policy.json``, which :class:`etc_marl.baselines.LearnedPolicy` loads without torch.
+
+``train_front(...)`` (``etc-marl train-front``) trains one policy per λ (and action mode) into
+``OUT/<mode>_lam<λ>/``, skipping those already exported, so it resumes too.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .baselines.learned import FORMAT, LearnedPolicy
+from .compare import HELD_OUT_SEED
+from .evaluation import evaluate
+from .observation import layout
+from .scenario import Scenario, resolve_scenario
+
+DEFAULTS = {"n_steps": 32, "batch_size": 2048, "n_epochs": 5, "learning_rate": 3e-4, "gamma": 0.99,
+            "gae_lambda": 0.95, "ent_coef": 0.0, "clip_range": 0.2}
+
+
+def _import_rl():
+    try:
+        import torch
+        from stable_baselines3 import PPO
+        from stable_baselines3.common.callbacks import BaseCallback
+    except ImportError as err:
+        raise ImportError("training needs the rl extra: pip install torch==2.13.0 'etc_marl[rl]'") from err
+    return torch, PPO, BaseCallback
+
+
+def git_revision() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
+                              cwd=Path(__file__).parent).stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def _atomic_write(path: Path, data: bytes | str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    if isinstance(data, str):
+        tmp.write_text(data)
+    else:
+        tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
+def actor_layers(model) -> tuple[list[tuple[np.ndarray, np.ndarray]], str, np.ndarray | None]:
+    """The actor of an SB3 ActorCriticPolicy as numpy (W, b) pairs, its activation and log_std."""
+    import torch.nn as nn
+
+    pol = model.policy
+    layers = []
+    act = None
+    for m in pol.mlp_extractor.policy_net:
+        if isinstance(m, nn.Linear):
+            layers.append((m.weight.detach().cpu().numpy().copy(), m.bias.detach().cpu().numpy().copy()))
+        elif isinstance(m, nn.Tanh):
+            act = "tanh"
+        elif isinstance(m, nn.ReLU):
+            act = "relu"
+    layers.append((pol.action_net.weight.detach().cpu().numpy().copy(),
+                   pol.action_net.bias.detach().cpu().numpy().copy()))
+    log_std = pol.log_std.detach().cpu().numpy().copy() if hasattr(pol, "log_std") else None
+    return layers, act or "tanh", log_std
+
+
+def export_policy(model, path: str | Path, meta: dict) -> Path:
+    """Write ``path`` (.npz weights) and its .json sidecar atomically; returns the .npz path."""
+    path = Path(path).with_suffix(".npz")
+    layers, act, log_std = actor_layers(model)
+    arrays = {}
+    for k, (W, b) in enumerate(layers):
+        arrays[f"W{k}"] = W
+        arrays[f"b{k}"] = b
+    if log_std is not None:
+        arrays["log_std"] = log_std
+    tmp = path.with_name(path.stem + ".tmp.npz")
+    np.savez(tmp, **arrays)
+    os.replace(tmp, path)
+    side = {"format": FORMAT, "activation": act, "obs_layout": layout(), **meta}
+    _atomic_write(path.with_suffix(".json"), json.dumps(side, indent=2))
+    return path
+
+
+def train(scenario: Scenario | str | Path = "di-formation", *, action_mode: str = "broadcast", lam: float = 0.01,
+          timesteps: int = 200_000, num_envs: int = 64, seed: int = 0, out: str | Path = "runs/ppo",
+          resume: bool = False, reward_mode: str = "team", obs_normalization: str = "symlog",
+          eval_every: int | None = None, eval_seeds: int = 10, checkpoint_every: int | None = None,
+          progress: bool | None = None, ppo_kwargs: dict | None = None, command: str | None = None) -> Path:
+    """Train (or resume) one PPO triggering policy; returns the exported policy's path."""
+    torch, PPO, BaseCallback = _import_rl()
+    from .envs.sb3 import SharedPolicyVecEnv
+
+    torch.set_num_threads(1)
+    sc = resolve_scenario(scenario)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    if timesteps < 1:
+        raise ValueError(f"timesteps: got {timesteps}, expected a positive number of agent-steps")
+    venv = SharedPolicyVecEnv(sc, num_envs=num_envs, action_mode=action_mode, lam=lam, reward_mode=reward_mode,
+                              obs_normalization=obs_normalization)
+    ckpt = out / "checkpoint.zip"
+    state_file = out / "state.json"
+    kwargs = {**DEFAULTS, **(ppo_kwargs or {})}
+    kwargs["batch_size"] = min(kwargs["batch_size"], kwargs["n_steps"] * venv.num_envs)
+    rollout_size = kwargs["n_steps"] * venv.num_envs
+    eval_every = eval_every or max(rollout_size, timesteps // 10)
+    checkpoint_every = checkpoint_every or max(rollout_size, timesteps // 20)
+    meta = {"action_mode": action_mode, "obs_normalization": obs_normalization, "lam": lam,
+            "eta_max": venv.core.eta_max, "scenario": sc.to_dict(), "seed": seed, "reward_mode": reward_mode,
+            "num_envs": num_envs, "git_revision": git_revision(), "ppo": kwargs,
+            "command": command or " ".join(sys.argv)}
+    started = time.time()
+    prior_wall = 0.0
+    if resume and ckpt.exists():
+        model = PPO.load(ckpt, env=venv, device="cpu")
+        st = json.loads(state_file.read_text()) if state_file.exists() else {}
+        prior_wall = float(st.get("wall_seconds", 0.0))
+        print(f"resuming from {ckpt} at {model.num_timesteps} steps", file=sys.stderr)
+    else:
+        model = PPO("MlpPolicy", venv, seed=seed, verbose=0, device="cpu", tensorboard_log=str(out / "tb"),
+                    **kwargs)
+    done_steps = model.num_timesteps
+    show = sys.stderr.isatty() if progress is None else progress
+
+    class Hooks(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.next_ckpt = (done_steps // checkpoint_every + 1) * checkpoint_every
+            self.next_eval = (done_steps // eval_every + 1) * eval_every
+            self.last_print = 0.0
+
+        def _on_step(self) -> bool:
+            n = self.model.num_timesteps
+            if n >= self.next_ckpt:
+                self.next_ckpt += checkpoint_every
+                save_checkpoint(self.model)
+            if n >= self.next_eval:
+                self.next_eval += eval_every
+                self._evaluate(n)
+            if show and time.time() - self.last_print > 1.0:
+                self.last_print = time.time()
+                frac = min(1.0, n / timesteps)
+                sys.stderr.write(f"\r[{'#' * int(30 * frac):<30s}] {n:,}/{timesteps:,} agent-steps "
+                                 f"{time.time() - started:6.0f} s")
+                sys.stderr.flush()
+            return True
+
+        def _evaluate(self, n: int) -> None:
+            p = export_policy(self.model, out / "eval_policy", meta)
+            s = evaluate(LearnedPolicy(p), sc, range(HELD_OUT_SEED, HELD_OUT_SEED + eval_seeds), lam=lam)
+            line = (f"{n},{time.time() - started + prior_wall:.1f},{s.mean['r_com']:.4f},{s.mean['P_T']:.6g},"
+                    f"{s.mean['P_tail']:.6g},{s.mean['eps0_T']:.6g},{s.mean['episode_return']:.6g}\n")
+            f = out / "eval.csv"
+            if not f.exists():
+                f.write_text("timesteps,wall_seconds,r_com,P_T,P_tail,eps0_T,return\n")
+            with f.open("a") as fh:
+                fh.write(line)
+            self.logger.record("eval/r_com", s.mean["r_com"])
+            self.logger.record("eval/P_T", s.mean["P_T"])
+            self.logger.record("eval/P_tail", s.mean["P_tail"])
+
+    def save_checkpoint(m) -> None:
+        tmp = out / "checkpoint.tmp.zip"
+        m.save(tmp)
+        os.replace(tmp, ckpt)
+        _atomic_write(state_file, json.dumps({"num_timesteps": int(m.num_timesteps),
+                                              "wall_seconds": time.time() - started + prior_wall}))
+
+    remaining = timesteps - done_steps
+    if remaining > 0:
+        model.learn(remaining, callback=Hooks(), reset_num_timesteps=False, tb_log_name="ppo")
+        if show:
+            sys.stderr.write("\n")
+    save_checkpoint(model)
+    meta["timesteps"] = int(model.num_timesteps)
+    meta["wall_seconds"] = round(time.time() - started + prior_wall, 1)
+    return export_policy(model, out / "policy", meta)
+
+
+def train_front(scenario: Scenario | str | Path = "di-formation", lams: tuple[float, ...] = (0.001, 0.01, 0.1),
+                action_modes: tuple[str, ...] = ("broadcast",), out: str | Path = "runs/front", **kwargs) -> list[Path]:
+    """One policy per (action mode, λ); finished ones (exported) are skipped, unfinished ones resumed."""
+    out = Path(out)
+    paths = []
+    for mode in action_modes:
+        for lam in lams:
+            d = out / f"{mode}_lam{lam:g}"
+            if (d / "policy.npz").exists() and (d / "policy.json").exists():
+                paths.append(d / "policy.npz")
+                continue
+            paths.append(train(scenario, action_mode=mode, lam=lam, out=d, resume=True, **kwargs))
+    return paths

@@ -1,0 +1,84 @@
+"""Training: a short PPO run, its checkpoint, resume, export to numpy, and the sidecar's validation."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("stable_baselines3")
+
+from stable_baselines3 import PPO  # noqa: E402
+
+from etc_marl import preset  # noqa: E402
+from etc_marl.baselines.learned import LearnedPolicy  # noqa: E402
+from etc_marl.compare import run_compare  # noqa: E402
+from etc_marl.training import train  # noqa: E402
+
+SC = preset("di-formation").replace(T=0.4)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    path = train(SC, timesteps=2000, num_envs=4, out=out, progress=False, seed=0)
+    return out, path
+
+
+def test_train_writes_checkpoint_and_loadable_policy(trained):
+    out, path = trained
+    assert (out / "checkpoint.zip").exists() and (out / "state.json").exists()
+    assert (out / "eval.csv").read_text().startswith("timesteps,")
+    meta = json.loads(path.with_suffix(".json").read_text())
+    assert meta["seed"] == 0 and meta["lam"] == 0.01 and meta["timesteps"] >= 2000
+    pol = LearnedPolicy(path)
+    obs = np.zeros((3, SC.N, 25), np.float32)
+    assert pol(obs).shape == (3, SC.N) and pol(obs).dtype == np.bool_
+    summaries, dom = run_compare(SC, policies=["analytic", "learned"], num_seeds=2, learned=[pol], progress=False)
+    assert any(s.policy == "learned" for s in summaries)
+    assert len(dom) == len(summaries)
+
+
+def test_numpy_actor_equals_sb3_actor(trained):
+    out, path = trained
+    model = PPO.load(out / "checkpoint.zip", device="cpu")
+    pol = LearnedPolicy(path)
+    obs = np.random.default_rng(1).normal(scale=3.0, size=(256, 25)).astype(np.float32)
+    with torch.no_grad():
+        latent = model.policy.mlp_extractor.forward_actor(torch.as_tensor(obs))
+        logits = model.policy.action_net(latent).numpy()
+        actions, _ = model.predict(obs, deterministic=True)
+    assert np.max(np.abs(pol.head(obs) - logits)) < 1e-6
+    assert np.array_equal(pol(obs).astype(int), actions)
+
+
+def test_resume_continues_from_checkpoint_step_count(trained, tmp_path):
+    out, _ = trained
+    run = tmp_path / "run"
+    shutil.copytree(out, run)
+    before = json.loads((run / "state.json").read_text())["num_timesteps"]
+    path = train(SC, timesteps=before + 1000, num_envs=4, out=run, resume=True, progress=False)
+    after = json.loads((run / "state.json").read_text())["num_timesteps"]
+    assert after >= before + 1000
+    # it continued: the step count grew by about the extra budget, not by a whole new run
+    assert after - before < before + 1000
+    assert json.loads(path.with_suffix(".json").read_text())["timesteps"] == after
+
+
+def test_sidecar_is_validated(trained, tmp_path):
+    _, path = trained
+    dst = tmp_path / "p.npz"
+    shutil.copy(path, dst)
+    meta = json.loads(path.with_suffix(".json").read_text())
+    bad = dict(meta, obs_layout={**meta["obs_layout"], "dim": 17})
+    dst.with_suffix(".json").write_text(json.dumps(bad))
+    with pytest.raises(ValueError, match="obs_layout"):
+        LearnedPolicy(dst)
+    del meta["action_mode"]
+    dst.with_suffix(".json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="action_mode"):
+        LearnedPolicy(dst)
+    dst.with_suffix(".json").unlink()
+    with pytest.raises(FileNotFoundError, match="json"):
+        LearnedPolicy(dst)
