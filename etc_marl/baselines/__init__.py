@@ -5,6 +5,8 @@ Every policy follows :class:`Policy`: batched observations [B, N, OBS_DIM] in, a
 
 from .analytic import AnalyticTrigger
 from .base import BasePolicy, Policy
+from .learned import LearnedPolicy
 from .simple import Always, Never, Periodic, RandomRate, StaticThreshold
 
-__all__ = ["Always", "AnalyticTrigger", "BasePolicy", "Never", "Periodic", "Policy", "RandomRate", "StaticThreshold"]
+__all__ = ["Always", "AnalyticTrigger", "BasePolicy", "LearnedPolicy", "Never", "Periodic", "Policy", "RandomRate",
+           "StaticThreshold"]

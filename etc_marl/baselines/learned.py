@@ -75,8 +75,9 @@ class LearnedPolicy(BasePolicy):
                 k += 1
             self.log_std = z["log_std"].astype(np.float64) if "log_std" in z else None
         if not self.layers or self.layers[0][0].shape[1] != layout()["dim"]:
-            raise ValueError(f"policy weights {path}: first layer takes {self.layers[0][0].shape[1] if self.layers else 0} "
-                             f"inputs, expected the observation's {layout()['dim']}")
+            got = self.layers[0][0].shape[1] if self.layers else 0
+            raise ValueError(f"policy weights {path}: first layer takes {got} inputs, expected the observation's "
+                             f"{layout()['dim']}")
         self._act = ACTIVATIONS[meta["activation"]]
         self.deterministic = deterministic
         self._seed = seed
