@@ -101,7 +101,8 @@ def train(scenario: Scenario | str | Path = "di-formation", *, action_mode: str 
           timesteps: int = 200_000, num_envs: int = 64, seed: int = 0, out: str | Path = "runs/ppo",
           resume: bool = False, reward_mode: str = "team", obs_normalization: str = "symlog",
           eval_every: int | None = None, eval_seeds: int = 10, checkpoint_every: int | None = None,
-          progress: bool | None = None, ppo_kwargs: dict | None = None, command: str | None = None) -> Path:
+          progress: bool | None = None, ppo_kwargs: dict | None = None, command: str | None = None,
+          env_kwargs: dict | None = None) -> Path:
     """Train (or resume) one PPO triggering policy; returns the exported policy's path."""
     torch, PPO, BaseCallback = _import_rl()
     from .envs.sb3 import SharedPolicyVecEnv
@@ -112,8 +113,9 @@ def train(scenario: Scenario | str | Path = "di-formation", *, action_mode: str 
     out.mkdir(parents=True, exist_ok=True)
     if timesteps < 1:
         raise ValueError(f"timesteps: got {timesteps}, expected a positive number of agent-steps")
+    env_kwargs = dict(env_kwargs or {})
     venv = SharedPolicyVecEnv(sc, num_envs=num_envs, action_mode=action_mode, lam=lam, reward_mode=reward_mode,
-                              obs_normalization=obs_normalization)
+                              obs_normalization=obs_normalization, **env_kwargs)
     ckpt = out / "checkpoint.zip"
     state_file = out / "state.json"
     kwargs = {**DEFAULTS, **(ppo_kwargs or {})}
@@ -123,7 +125,7 @@ def train(scenario: Scenario | str | Path = "di-formation", *, action_mode: str 
     checkpoint_every = checkpoint_every or max(rollout_size, timesteps // 20)
     meta = {"action_mode": action_mode, "obs_normalization": obs_normalization, "lam": lam,
             "eta_max": venv.core.eta_max, "scenario": sc.to_dict(), "seed": seed, "reward_mode": reward_mode,
-            "num_envs": num_envs, "git_revision": git_revision(), "ppo": kwargs,
+            "num_envs": num_envs, "git_revision": git_revision(), "ppo": kwargs, "env_kwargs": env_kwargs,
             "command": command or " ".join(sys.argv)}
     started = time.time()
     prior_wall = 0.0

@@ -11,6 +11,11 @@ Reward (default, ``reward_mode="team"``, the same for every agent):
 ``reward_mode="local"`` gives agent i its share −(w_P·P_i + w_ε·k₀‖ε_i‖²)·Δt − λ·m_i/N with
 P_i = ½ Σ_j k_ij‖r_ij − r*_ij‖², so the shares add up to the team reward. An episode that diverges ends
 with ``terminated`` and ``−divergence_penalty`` added to its last reward.
+
+Shaping (off by default, ``w_e = 0``): ``w_e`` adds −w_e·α_i‖e_i^i‖²·Δt per agent (summed in the team
+reward) — the harm agent i's stale estimate does to its neighbours' ḡ_j (Σ_j k_ji‖e_i‖²), a term that
+agent i's own decision controls; it helps credit assignment when training, while evaluations judge
+messages and P alone.
 """
 
 from __future__ import annotations
@@ -49,13 +54,15 @@ class FormationBatch:
     def __init__(self, scenario: Scenario | str | Path = "di-formation", num_envs: int = 1, *,
                  action_mode: str = "broadcast", reward_mode: str = "team", w_P: float = 1.0, w_eps: float = 1.0,
                  lam: float = 0.01, eta_max: float | None = None, obs_normalization: str = "symlog",
-                 divergence_penalty: float = 100.0, max_cycles: int | None = None, bound: float = DEFAULT_BOUND):
+                 divergence_penalty: float = 100.0, max_cycles: int | None = None, bound: float = DEFAULT_BOUND,
+                 w_e: float = 0.0):
         sc = resolve_scenario(scenario)
         if action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode: got {action_mode!r}, expected one of {ACTION_MODES}")
         if reward_mode not in REWARD_MODES:
             raise ValueError(f"reward_mode: got {reward_mode!r}, expected one of {REWARD_MODES}")
-        for name, value in (("w_P", w_P), ("w_eps", w_eps), ("lam", lam), ("divergence_penalty", divergence_penalty)):
+        for name, value in (("w_P", w_P), ("w_eps", w_eps), ("lam", lam), ("divergence_penalty", divergence_penalty),
+                            ("w_e", w_e)):
             if not np.isfinite(value) or value < 0:
                 raise ValueError(f"{name}: got {value!r}, expected a finite number >= 0")
         limit = sc.num_slots - 1
@@ -68,7 +75,7 @@ class FormationBatch:
         self.B, self.N = self.sim.B, self.sim.N
         self.action_mode = action_mode
         self.reward_mode = reward_mode
-        self.w_P, self.w_eps, self.lam = float(w_P), float(w_eps), float(lam)
+        self.w_P, self.w_eps, self.lam, self.w_e = float(w_P), float(w_eps), float(lam), float(w_e)
         self.eta_max = float(eta_max if eta_max is not None else 10.0 * max(sc.trigger.eta, 1.0))
         if not np.isfinite(self.eta_max) or self.eta_max <= 0:
             raise ValueError(f"eta_max: got {eta_max!r}, expected a finite number > 0")
@@ -77,6 +84,7 @@ class FormationBatch:
         self.max_cycles = int(max_cycles)
         self.steps = np.zeros(self.B, dtype=np.int64)
         self.obs_dim = OBS_DIM
+        self.alpha = self.scenario.alpha  # α_i = Σ_j k_ij [N]
         g = self.sim.graph
         # P_i = ½ Σ_j k_ij ‖·‖²: half of each edge's energy to each end
         self._share = np.zeros((g.num_edges, self.N))
@@ -169,17 +177,22 @@ class FormationBatch:
     def rewards(self) -> np.ndarray:
         """This slot's rewards [B, N] (team or local, without the divergence penalty)."""
         sim = self.sim
-        sc = self.scenario
-        k0 = sc.gains.k0
-        eps2 = np.sum(self.tracking_errors() ** 2, axis=-1) * k0 if k0 > 0 else np.zeros((self.B, self.N))
+        k0 = self.scenario.gains.k0
+        # per-agent cost rates [B, N]: w_ε k₀‖ε_i‖² and the optional shaping w_e α_i‖e_i‖²
+        cost = np.zeros((self.B, self.N))
+        if k0 > 0 and self.w_eps > 0:
+            cost += self.w_eps * k0 * np.sum(self.tracking_errors() ** 2, axis=-1)
+        if self.w_e > 0:
+            e, _ = sim.estimation_errors()
+            cost += self.w_e * self.alpha * np.sum(e * e, axis=-1)
         msgs = sim.delivered.astype(np.float64)
         if self.reward_mode == "team":
-            r = -(self.w_P * sim.P + self.w_eps * eps2.sum(axis=1)) * sim.dt - self.lam * msgs.sum(axis=1) / self.N
+            r = -(self.w_P * sim.P + cost.sum(axis=1)) * sim.dt - self.lam * msgs.sum(axis=1) / self.N
             return np.repeat(r[:, None], self.N, axis=1)
         g = sim.graph
         dev = (sim.q[:, g.edge_i] - sim.q[:, g.edge_j]) - (sim.offsets[g.edge_i] - sim.offsets[g.edge_j])
         Pi = (g.edge_w * np.sum(dev * dev, axis=-1)) @ self._share
-        return -(self.w_P * Pi + self.w_eps * eps2) * sim.dt - self.lam * msgs / self.N
+        return -(self.w_P * Pi + cost) * sim.dt - self.lam * msgs / self.N
 
     def agent_infos(self, b: int) -> list[dict]:
         """The infos of episode b's agents."""

@@ -50,7 +50,8 @@ reward −``divergence_penalty``) when the state stops being finite or leaves ``
 ### Arguments
 ``parallel_env(scenario="di-formation", action_mode="broadcast", reward_mode="team", w_P=1.0, w_eps=1.0,
 lam=0.01, eta_max=None, obs_normalization="symlog", divergence_penalty=100.0, max_cycles=None,
-render_mode=None, bound=1e6)`` — ``scenario`` is a preset name, a :class:`etc_marl.Scenario` or a
+render_mode=None, bound=1e6, w_e=0.0)`` — ``w_e`` is an optional training shaping term (see
+:mod:`etc_marl.envs.core`); ``scenario`` is a preset name, a :class:`etc_marl.Scenario` or a
 JSON/TOML scenario file.
 
 ### Infos
@@ -84,17 +85,19 @@ class FormationParallelEnv(ParallelEnv, EzPickle):
     def __init__(self, scenario="di-formation", action_mode: str = "broadcast", reward_mode: str = "team",
                  w_P: float = 1.0, w_eps: float = 1.0, lam: float = 0.01, eta_max: float | None = None,
                  obs_normalization: str = "symlog", divergence_penalty: float = 100.0,
-                 max_cycles: int | None = None, render_mode: str | None = None, bound: float = 1e6):
+                 max_cycles: int | None = None, render_mode: str | None = None, bound: float = 1e6,
+                 w_e: float = 0.0):
         EzPickle.__init__(self, scenario=scenario, action_mode=action_mode, reward_mode=reward_mode, w_P=w_P,
                           w_eps=w_eps, lam=lam, eta_max=eta_max, obs_normalization=obs_normalization,
                           divergence_penalty=divergence_penalty, max_cycles=max_cycles, render_mode=render_mode,
-                          bound=bound)
+                          bound=bound, w_e=w_e)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode: got {render_mode!r}, expected None or one of "
                              f"{self.metadata['render_modes']}")
         self.core = FormationBatch(scenario, 1, action_mode=action_mode, reward_mode=reward_mode, w_P=w_P,
                                    w_eps=w_eps, lam=lam, eta_max=eta_max, obs_normalization=obs_normalization,
-                                   divergence_penalty=divergence_penalty, max_cycles=max_cycles, bound=bound)
+                                   divergence_penalty=divergence_penalty, max_cycles=max_cycles, bound=bound,
+                                   w_e=w_e)
         self.scenario = self.core.scenario
         self.render_mode = render_mode
         self.possible_agents = [f"agent_{i}" for i in range(self.core.N)]
