@@ -103,7 +103,8 @@ class BatchSimulator:
         self.num_slots = sc.num_slots
         self.bound = Bound = convergence_bound(sc)
         del Bound
-        self._d_half = sc.perturbation.dmax / np.sqrt(3.0)
+        # per-episode Dmax (the scenario's unless reset(dmax=...) draws another, e.g. domain randomisation)
+        self.dmax = np.full(B, sc.perturbation.dmax)
         # state and outputs
         self.X = np.zeros((B, N, kn.state_size(n, p)))
         self.theta_msg = np.zeros((B, N, p))  # θ̄ carried by each agent's last message
@@ -196,8 +197,8 @@ class BatchSimulator:
 
     # -- episode control -------------------------------------------------------------------------------
     def reset(self, seed: int | Sequence[int] | None = None, *, episodes: Sequence[int] | np.ndarray | None = None,
-              initial_positions: np.ndarray | None = None,
-              initial_velocities: np.ndarray | None = None) -> StepResult:
+              initial_positions: np.ndarray | None = None, initial_velocities: np.ndarray | None = None,
+              dmax: float | np.ndarray | None = None) -> StepResult:
         """Start new episodes: draw θ̄(0), broadcast from every agent at t = 0 and integrate slot 0.
 
         Args:
@@ -207,6 +208,7 @@ class BatchSimulator:
                 clock (an autoresetting vector env restarts finished episodes this way).
             initial_positions / initial_velocities: optional [N, n] or [len(episodes), N, n] overriding the
                 scenario's.
+            dmax: optional Dmax (scalar or one per reset episode) overriding the scenario's.
         """
         N, n, p = self.N, self.n, self.p
         idx = self._arange if episodes is None else np.unique(np.asarray(episodes, dtype=np.int64))
@@ -228,6 +230,13 @@ class BatchSimulator:
         for name, arr in (("initial_positions", q0), ("initial_velocities", qd0)):
             if arr.shape not in ((N, n), (k, N, n)) or not np.all(np.isfinite(arr)):
                 raise ValueError(f"{name}: got shape {arr.shape}, expected finite [{N}, {n}] or [{k}, {N}, {n}]")
+        if dmax is not None:
+            dm = np.broadcast_to(np.asarray(dmax, dtype=np.float64), (k,))
+            if not np.all(np.isfinite(dm)) or np.any(dm < 0):
+                raise ValueError(f"dmax: got {dmax!r}, expected finite values >= 0")
+        else:
+            dm = np.full(k, sc.perturbation.dmax)
+        self.dmax[idx] = dm
         for b, s in zip(idx.tolist(), seeds, strict=True):
             self.seeds[b] = s
             self._rngs[b] = np.random.default_rng(s)
@@ -271,12 +280,12 @@ class BatchSimulator:
     def _perturbation(self, active: np.ndarray) -> np.ndarray:
         """This slot's d [B, N, n], components iid U(−Dmax/√3, Dmax/√3) (decision 6), for the active
         episodes (each episode reads its own stream, so skipping or restarting others changes nothing)."""
-        if self._d_half == 0.0:
+        if not self.dmax.any():
             return self._zero_d
         pos = self._d_pos
         refill = np.flatnonzero(active & (pos == _CHUNK))
-        h = self._d_half
         for b in refill.tolist():  # once per _CHUNK slots of an episode, not per step
+            h = self.dmax[b] / np.sqrt(3.0)
             self._d[b] = self._rngs[b].uniform(-h, h, size=(_CHUNK, self.N, self.n))
         pos[refill] = 0
         d = self._d[self._arange, np.minimum(pos, _CHUNK - 1)]

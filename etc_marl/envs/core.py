@@ -49,13 +49,17 @@ class FormationBatch:
         divergence_penalty: subtracted from the reward of the slot an episode diverges in.
         max_cycles: decisions per episode (default and maximum T/Δt − 1: slot 0 belongs to reset).
         bound: |state| beyond which an episode diverges.
+        w_e: reward shaping weight (module docstring).
+        randomize: domain randomisation per episode, drawn from a generator seeded by the episode's seed:
+            ``{"dmax": [lo, hi]}`` (uniform Dmax), ``{"position_noise": σ}`` (Gaussian noise added to the
+            scenario's initial positions, heading excluded), or both.
     """
 
     def __init__(self, scenario: Scenario | str | Path = "di-formation", num_envs: int = 1, *,
                  action_mode: str = "broadcast", reward_mode: str = "team", w_P: float = 1.0, w_eps: float = 1.0,
                  lam: float = 0.01, eta_max: float | None = None, obs_normalization: str = "symlog",
                  divergence_penalty: float = 100.0, max_cycles: int | None = None, bound: float = DEFAULT_BOUND,
-                 w_e: float = 0.0):
+                 w_e: float = 0.0, randomize: dict | None = None):
         sc = resolve_scenario(scenario)
         if action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode: got {action_mode!r}, expected one of {ACTION_MODES}")
@@ -85,11 +89,29 @@ class FormationBatch:
         self.steps = np.zeros(self.B, dtype=np.int64)
         self.obs_dim = OBS_DIM
         self.alpha = self.scenario.alpha  # α_i = Σ_j k_ij [N]
+        self.randomize = self._check_randomize(randomize)
         g = self.sim.graph
         # P_i = ½ Σ_j k_ij ‖·‖²: half of each edge's energy to each end
         self._share = np.zeros((g.num_edges, self.N))
         self._share[np.arange(g.num_edges), g.edge_i] = 0.5
         self._share[np.arange(g.num_edges), g.edge_j] = 0.5
+
+    @staticmethod
+    def _check_randomize(randomize: dict | None) -> dict:
+        out: dict = {}
+        for key, value in (randomize or {}).items():
+            if key == "dmax":
+                lo, hi = (float(v) for v in value)
+                if not (0.0 <= lo <= hi and np.isfinite(hi)):
+                    raise ValueError(f"randomize.dmax: got {value!r}, expected [lo, hi] with 0 <= lo <= hi")
+                out[key] = (lo, hi)
+            elif key == "position_noise":
+                if not (np.isfinite(value) and value >= 0):
+                    raise ValueError(f"randomize.position_noise: got {value!r}, expected a number >= 0")
+                out[key] = float(value)
+            else:
+                raise ValueError(f"randomize.{key}: no such option, expected 'dmax' or 'position_noise'")
+        return out
 
     # -- actions ---------------------------------------------------------------------------------------
     def check_actions(self, actions: np.ndarray, names: list[str] | None = None) -> np.ndarray:
@@ -135,12 +157,34 @@ class FormationBatch:
     # -- episode control -------------------------------------------------------------------------------
     def reset(self, seed: int | list[int] | None = None, episodes: np.ndarray | None = None) -> np.ndarray:
         """Start episodes (all, or the indices ``episodes``); returns observations [B, N, OBS_DIM]."""
-        self.sim.reset(seed, episodes=episodes)
+        if self.randomize:
+            self._reset_randomized(seed, episodes)
+        else:
+            self.sim.reset(seed, episodes=episodes)
         if episodes is None:
             self.steps[:] = 0
         else:
             self.steps[episodes] = 0
         return self.observations()
+
+    def _reset_randomized(self, seed, episodes) -> None:
+        idx = np.arange(self.B) if episodes is None else np.asarray(episodes)
+        if seed is None:
+            seeds = np.random.SeedSequence().generate_state(idx.size).tolist()
+        elif isinstance(seed, int | np.integer):
+            seeds = [int(seed) + j for j in range(idx.size)]
+        else:
+            seeds = [int(s) for s in seed]
+        sc = self.scenario
+        q0 = np.broadcast_to(sc.array("initial_positions"), (idx.size, self.N, sc.n)).copy()
+        dmax = np.full(idx.size, sc.perturbation.dmax)
+        for j, s in enumerate(seeds):
+            rng = np.random.default_rng([s, 0xD0])  # its own stream: the simulator's draws are unchanged
+            if "dmax" in self.randomize:
+                dmax[j] = rng.uniform(*self.randomize["dmax"])
+            if "position_noise" in self.randomize:
+                q0[j, :, :2] += rng.normal(0.0, self.randomize["position_noise"], size=(self.N, 2))
+        self.sim.reset(seeds, episodes=idx, initial_positions=q0, dmax=dmax)
 
     def step(self, decisions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """One slot for every episode with already validated ``decisions`` (from :meth:`check_actions`).
