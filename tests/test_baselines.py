@@ -130,3 +130,17 @@ def test_front_on_hand_made_points():
     pts[0]["eps0_T"], pts[1]["eps0_T"], pts[3]["eps0_T"] = 0.1, 0.2, 0.2
     pts[2]["eps0_T"] = pts[4]["eps0_T"] = 1.0
     assert dominated_by(pts, ("messages", "P_T", "P_tail", "eps0_T"))[0] == []
+
+
+def test_message_saving_picks_the_cheapest_baseline_at_least_as_good():
+    from etc_marl.evaluation import message_saving
+
+    base = [
+        {"messages": 100, "P_T": 1.0, "P_tail": 1.0},
+        {"messages": 50, "P_T": 2.0, "P_tail": 1.0},   # worse P_T than the point: not eligible
+        {"messages": 80, "P_T": 0.9, "P_tail": 0.8},
+    ]
+    point = {"messages": 40, "P_T": 1.0, "P_tail": 1.0}
+    saving, idx = message_saving(point, base)
+    assert idx == 2 and saving == pytest.approx(0.5)
+    assert message_saving({"messages": 1, "P_T": 0.1, "P_tail": 0.1}, base) == (None, None)
