@@ -30,6 +30,7 @@ can still be decided from the normalised observation exactly. ``"none"`` leaves 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 FIELDS: tuple[tuple[str, int], ...] = (
     ("e", 3), ("e_dot", 3), ("g_bar", 3), ("s_bar", 3), ("v_err", 3), ("eps", 3),
@@ -53,6 +54,7 @@ def layout() -> dict:
 
 
 def symlog(x: np.ndarray) -> np.ndarray:
+    """sign(x)·log(1 + |x|)."""
     return np.sign(x) * np.log1p(np.abs(x))
 
 
@@ -62,38 +64,54 @@ def check_normalization(value: str) -> str:
     return value
 
 
+@njit(cache=True)
+def _fill(X, gbar, sbar, sides, since, qs, qsd, n, p, symlog_on, out):
+    """The compiled body of :func:`local_observations` (one pass, no temporaries)."""
+    B, N = X.shape[0], X.shape[1]
+    QH = 2 * n + p
+    QHD = 3 * n + p
+    row = np.zeros(OBS_DIM)
+    for b in range(B):
+        for i in range(N):
+            for k in range(OBS_DIM):
+                row[k] = 0.0
+            for k in range(n):
+                row[k] = X[b, i, QH + k] - X[b, i, k]            # e
+                row[3 + k] = X[b, i, QHD + k] - X[b, i, n + k]   # ė
+                row[6 + k] = gbar[b, i, k]
+                row[9 + k] = sbar[b, i, k]
+                row[12 + k] = X[b, i, n + k] - qsd[b, k]         # q̇_i − q̇_i*
+                row[15 + k] = X[b, i, k] - qs[b, i, k]           # ε_i
+            for k in range(4):
+                row[18 + k] = sides[b, i, k]
+            row[22] = sides[b, i, 1] - sides[b, i, 0]
+            row[23] = sides[b, i, 2] - sides[b, i, 3]
+            row[24] = since[b, i]
+            for k in range(OBS_DIM):
+                x = row[k]
+                if symlog_on:
+                    x = np.log1p(x) if x >= 0.0 else -np.log1p(-x)
+                v = np.float32(x)
+                # a negative margin too small for float32 would become −0.0, which compares ≥ 0: keep it
+                # negative so that Theorem 1 decided from the observation is exactly the simulator's decision
+                if (k == 22 or k == 23) and x < 0.0 and v == 0.0:
+                    v = np.float32(-1e-45)
+                out[b, i, k] = v
+
+
 def local_observations(sim, normalization: str = "symlog", out: np.ndarray | None = None) -> np.ndarray:
     """Every agent's local view [B, N, OBS_DIM] (float32) from a BatchSimulator at its current time."""
-    B, N, n = sim.B, sim.N, sim.n
-    raw = np.zeros((B, N, OBS_DIM))
-    e, ed = sim.estimation_errors()
-    raw[..., 0:n] = e
-    raw[..., 3:3 + n] = ed
-    raw[..., 6:6 + n] = sim.gbar
-    raw[..., 9:9 + n] = sim.sbar
+    if out is None:
+        out = np.empty((sim.B, sim.N, OBS_DIM), dtype=np.float32)
     if sim.scenario.reference is None:
-        raw[..., 12:12 + n] = sim.qd
+        qs = sim.q  # ε_i is reported as 0 without a reference: q itself stands for q_i*
+        qsd = np.zeros((sim.B, sim.n))
     else:
-        qs, qsd = sim.reference()
-        raw[..., 12:12 + n] = sim.qd - qsd
-        raw[..., 15:15 + n] = sim.q - qs
-    sides = sim.sides
-    raw[..., 18:22] = sides
-    raw[..., 22] = sides[..., 1] - sides[..., 0]
-    raw[..., 23] = sides[..., 2] - sides[..., 3]
-    raw[..., 24] = sim.since_last_broadcast()
-    if normalization == "symlog":
-        raw = symlog(raw)
-    obs = raw.astype(np.float32) if out is None else out
-    if out is not None:
-        out[...] = raw
-    # A negative margin too small for float32 would become −0.0, which compares ≥ 0: keep it negative so
-    # that Theorem 1 decided from the observation is exactly the simulator's decision.
-    m = raw[..., 22:24]
-    lost = (m < 0.0) & (obs[..., 22:24] == 0.0)
-    if lost.any():
-        obs[..., 22:24][lost] = -np.float32(1e-45)
-    return obs
+        qs, qsd_full = sim.reference()
+        qsd = qsd_full[:, 0]
+    _fill(sim.X, sim.gbar, sim.sbar, sim.sides, sim.since_last_broadcast(), qs, qsd, sim.n, sim.p,
+          normalization == "symlog", out)
+    return out
 
 
 def trigger_from_observation(obs: np.ndarray, eta_shift: np.ndarray | float = 0.0,
