@@ -87,6 +87,7 @@ class FormationBatch:
         self.divergence_penalty = float(divergence_penalty)
         self.max_cycles = int(max_cycles)
         self.steps = np.zeros(self.B, dtype=np.int64)
+        self._penalized = np.zeros(self.B, dtype=np.bool_)
         self.obs_dim = OBS_DIM
         self.alpha = self.scenario.alpha  # α_i = Σ_j k_ij [N]
         self.randomize = self._check_randomize(randomize)
@@ -135,8 +136,8 @@ class FormationBatch:
             if a.dtype.kind == "b":
                 return a.astype(np.bool_)
             if a.dtype.kind not in "iu":
-                raise ValueError(f"action of {who((0, 0))}: got {a.flat[0]!r} of dtype {a.dtype}, "
-                                 f"expected an integer in {{0, 1}} ({self._space_text()})")
+                raise ValueError(f"actions: got dtype {a.dtype} (first value {a.flat[0]!r}), expected integers in "
+                                 f"{{0, 1}} ({self._space_text()})")
             bad = np.argwhere((a != 0) & (a != 1))
             if bad.size:
                 raise ValueError(f"action of {who(bad[0])}: got {a[tuple(bad[0])]!r}, expected 0 or 1 "
@@ -151,6 +152,26 @@ class FormationBatch:
                              f"in [0, {self.eta_max}] ({self._space_text()})")
         return a
 
+    def check_agent_action(self, value, agent: str):
+        """Validate one agent's action; returns it as a bool (broadcast) or a float η.
+
+        Raises ValueError naming the agent, the value and the expected space.
+        """
+        a = np.asarray(value)
+        if self.action_mode == "broadcast":
+            if a.shape != () or a.dtype.kind not in "biu" or a.item() not in (0, 1):
+                raise ValueError(f"action of {agent}: got {value!r} (dtype {a.dtype}, shape {a.shape}), expected an "
+                                 f"integer 0 or 1 ({self._space_text()})")
+            return bool(a.item())
+        if a.shape not in ((), (1,)) or a.dtype.kind not in "fiu":
+            raise ValueError(f"action of {agent}: got {value!r} (dtype {a.dtype}, shape {a.shape}), expected one "
+                             f"float ({self._space_text()})")
+        x = float(a.reshape(()))
+        if not (np.isfinite(x) and 0.0 <= x <= self.eta_max):
+            raise ValueError(f"action of {agent}: got eta = {x!r}, expected a finite value in "
+                             f"[0, {self.eta_max}] ({self._space_text()})")
+        return x
+
     def _space_text(self) -> str:
         return "Discrete(2): 1 = broadcast" if self.action_mode == "broadcast" else f"Box(0, {self.eta_max}, (1,))"
 
@@ -163,8 +184,10 @@ class FormationBatch:
             self.sim.reset(seed, episodes=episodes)
         if episodes is None:
             self.steps[:] = 0
+            self._penalized[:] = False
         else:
             self.steps[episodes] = 0
+            self._penalized[episodes] = False
         return self.observations()
 
     def _reset_randomized(self, seed, episodes) -> None:
@@ -196,12 +219,13 @@ class FormationBatch:
             bc = sim.trigger(eta=decisions)
         else:
             bc = decisions
-        was_diverged = sim.diverged.copy()
         sim.step(bc)
         self.steps += 1
         rewards = self.rewards()
-        newly = sim.diverged & ~was_diverged
+        # the penalty once per episode, also when it diverged in reset's slot 0 (then on its first step)
+        newly = sim.diverged & ~self._penalized
         rewards[newly] -= self.divergence_penalty
+        self._penalized |= sim.diverged
         terminated = sim.diverged.copy()
         truncated = (self.steps >= self.max_cycles) & ~terminated
         return self.observations(), rewards, terminated, truncated

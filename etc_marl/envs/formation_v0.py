@@ -50,9 +50,9 @@ reward −``divergence_penalty``) when the state stops being finite or leaves ``
 ### Arguments
 ``parallel_env(scenario="di-formation", action_mode="broadcast", reward_mode="team", w_P=1.0, w_eps=1.0,
 lam=0.01, eta_max=None, obs_normalization="symlog", divergence_penalty=100.0, max_cycles=None,
-render_mode=None, bound=1e6, w_e=0.0)`` — ``w_e`` is an optional training shaping term (see
-:mod:`etc_marl.envs.core`); ``scenario`` is a preset name, a :class:`etc_marl.Scenario` or a
-JSON/TOML scenario file.
+render_mode=None, bound=1e6, w_e=0.0, randomize=None)`` — ``w_e`` (reward shaping) and ``randomize``
+(domain randomisation) are described in :mod:`etc_marl.envs.core`; ``scenario`` is a preset name, a
+:class:`etc_marl.Scenario` or a JSON/TOML scenario file.
 
 ### Infos
 ``broadcast`` (sent this slot), ``P``, ``messages`` (the agent's so far), ``r_com`` (the team's so far,
@@ -86,18 +86,18 @@ class FormationParallelEnv(ParallelEnv, EzPickle):
                  w_P: float = 1.0, w_eps: float = 1.0, lam: float = 0.01, eta_max: float | None = None,
                  obs_normalization: str = "symlog", divergence_penalty: float = 100.0,
                  max_cycles: int | None = None, render_mode: str | None = None, bound: float = 1e6,
-                 w_e: float = 0.0):
+                 w_e: float = 0.0, randomize: dict | None = None):
         EzPickle.__init__(self, scenario=scenario, action_mode=action_mode, reward_mode=reward_mode, w_P=w_P,
                           w_eps=w_eps, lam=lam, eta_max=eta_max, obs_normalization=obs_normalization,
                           divergence_penalty=divergence_penalty, max_cycles=max_cycles, render_mode=render_mode,
-                          bound=bound, w_e=w_e)
+                          bound=bound, w_e=w_e, randomize=randomize)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode: got {render_mode!r}, expected None or one of "
                              f"{self.metadata['render_modes']}")
         self.core = FormationBatch(scenario, 1, action_mode=action_mode, reward_mode=reward_mode, w_P=w_P,
                                    w_eps=w_eps, lam=lam, eta_max=eta_max, obs_normalization=obs_normalization,
                                    divergence_penalty=divergence_penalty, max_cycles=max_cycles, bound=bound,
-                                   w_e=w_e)
+                                   w_e=w_e, randomize=randomize)
         self.scenario = self.core.scenario
         self.render_mode = render_mode
         self.possible_agents = [f"agent_{i}" for i in range(self.core.N)]
@@ -136,10 +136,11 @@ class FormationParallelEnv(ParallelEnv, EzPickle):
         return {a: obs[0, i] for i, a in enumerate(self.agents)}, infos
 
     def step(self, actions: dict):
-        if not self.agents:
-            raise ValueError("step() called on a finished episode: reset() first")
         if not isinstance(actions, dict):
             raise ValueError(f"actions: got {type(actions).__name__}, expected a dict agent → action")
+        if not self.agents:
+            named = ", ".join(repr(a) for a in actions) or "no agent"
+            raise ValueError(f"action for finished agent(s) {named}: the episode is over, reset() first")
         for a in actions:
             if a not in self._index:
                 raise ValueError(f"action for unknown agent {a!r}: expected one of {self.possible_agents}")
@@ -149,10 +150,8 @@ class FormationParallelEnv(ParallelEnv, EzPickle):
         if missing:
             raise ValueError(f"no action for agent(s) {missing}: expected one action in "
                              f"{self.action_space(missing[0])} per live agent")
-        arr = np.stack([np.asarray(actions[a]) for a in self.possible_agents])[None]
-        if self.core.action_mode == "eta" and arr.ndim == 2:
-            arr = arr[..., None]
-        decisions = self.core.check_actions(arr, self.possible_agents)
+        checked = [self.core.check_agent_action(actions[a], a) for a in self.possible_agents]
+        decisions = np.array([checked], dtype=np.bool_ if self.core.action_mode == "broadcast" else np.float64)
         obs, rew, term, trunc = self.core.step(decisions)
         infos_list = self.core.agent_infos(0)
         agents = self.agents
