@@ -1,0 +1,240 @@
+"""Figures of ``etc-marl simulate --plot`` and ``etc-marl reproduce`` (matplotlib, Agg backend: no screen).
+
+* :func:`plot_episode` — one episode like the paper's "Hexagonal formation ..." figures: the agents' paths,
+  the formation at T (graph edges k_ij ≠ 0 between the agents, agents as circles, targets q_i* as crosses)
+  and, below, a raster of each agent's broadcasts over time.
+* :func:`plot_episodes` — several episodes side by side (e.g. the accurate and constant estimators).
+* :func:`plot_grid_curves` — a metric against D_max, one curve per η (mean ± std over seeds), as the
+  paper's grid figures.
+* :func:`plot_scatter` — one metric against another over the grid points (the paper's P(q,T) vs R_com).
+
+Figures are built on :class:`matplotlib.figure.Figure` with the Agg canvas, not pyplot: no screen, no global
+figure state, whatever backend the caller's matplotlib is set to.
+
+Targets. With a reference (tracking) q_i*(T) = q₁*(T) + p_i − p₁ (decision 1). Without one the target
+formation is only defined up to a translation (P(q,t) depends on relative positions only), so it is drawn
+at the translation that best fits the final positions: q_i* = p_i − mean(p) + mean(q(T)).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib import colormaps
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from .reference import reference_trajectory
+
+__all__ = ["plot_episode", "plot_episodes", "plot_grid_curves", "plot_scatter", "targets_at"]
+
+
+def _figure(size: tuple[float, float]) -> Figure:
+    fig = Figure(figsize=size)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Figure, path: str | Path, dpi: int) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+
+
+def targets_at(roll, b: int = 0, k: int = -1) -> np.ndarray:
+    """Targets q_i* [N, n] of episode ``b`` at position sample ``k`` of ``roll.q`` (default: t = T)."""
+    sc = roll.scenario
+    offsets = sc.array("offsets")
+    qk = roll.q[k, b]
+    if sc.reference is None:
+        return offsets - offsets.mean(axis=0) + qk.mean(axis=0)
+    times = np.concatenate([[0.0], roll.t])
+    q1s, _, _ = reference_trajectory(sc.reference.mode, np.array([times[k]]), roll.q[0, b, 0])
+    return q1s[0] + offsets - offsets[0]
+
+
+def _reference_path(roll, b: int) -> np.ndarray | None:
+    sc = roll.scenario
+    if sc.reference is None:
+        return None
+    times = np.concatenate([[0.0], roll.t])
+    q1s, _, _ = reference_trajectory(sc.reference.mode, times, roll.q[0, b, 0])
+    return q1s
+
+
+def _agent_colors(N: int):
+    cmap = colormaps.get_cmap("tab10")
+    return [cmap(i % 10) for i in range(N)]
+
+
+def _draw_formation(ax, roll, b: int) -> None:
+    sc = roll.scenario
+    q = roll.q[:, b]  # [S+1, N, n]
+    N = sc.N
+    colors = _agent_colors(N)
+    ref = _reference_path(roll, b)
+    if ref is not None:
+        ax.plot(ref[:, 0], ref[:, 1], color="0.5", ls="--", lw=1.0, label=r"$q_1^*(t)$")
+    for i in range(N):
+        ax.plot(q[:, i, 0], q[:, i, 1], color=colors[i], lw=1.2)
+        ax.plot(q[0, i, 0], q[0, i, 1], marker="s", ms=4, color=colors[i], ls="none")
+    qT = q[-1]
+    ei, ej, _ = sc.edges
+    for a, c in zip(ei, ej, strict=True):
+        ax.plot([qT[a, 0], qT[c, 0]], [qT[a, 1], qT[c, 1]], color="k", lw=0.8, alpha=0.6)
+    tgt = targets_at(roll, b)
+    ax.plot(tgt[:, 0], tgt[:, 1], "x", color="k", ms=7, mew=1.5, label=r"targets $q_i^*(T)$")
+    for i in range(N):
+        ax.plot(qT[i, 0], qT[i, 1], "o", ms=11, mfc="none", mec=colors[i], mew=1.8)
+        ax.annotate(str(i + 1), (qT[i, 0], qT[i, 1]), fontsize=7, ha="center", va="center")
+    if sc.n == 3:  # ship heading ψ at T
+        L = 0.4
+        ax.quiver(qT[:, 0], qT[:, 1], L * np.cos(qT[:, 2]), L * np.sin(qT[:, 2]), angles="xy",
+                  scale_units="xy", scale=1.0, width=0.004, color="0.3")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=7)
+
+
+def _draw_raster(ax, roll, b: int) -> None:
+    sc = roll.scenario
+    N = sc.N
+    colors = _agent_colors(N)
+    ev = roll.metrics(b).event_times
+    for i in range(N):
+        ts = np.asarray(ev[i])
+        ax.plot(ts, np.full(ts.shape, i + 1), "o", ms=3, mfc="none", mec=colors[i], ls="none")
+    ax.set_yticks(range(1, N + 1))
+    ax.set_ylim(0.5, N + 0.5)
+    ax.set_xlim(-0.02 * sc.T, sc.T * 1.02)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("agent")
+    ax.grid(True, axis="x", alpha=0.3)
+
+
+def _episode_title(roll, b: int) -> str:
+    sc = roll.scenario
+    m = roll.metrics(b)
+    parts = [f"{sc.name}: {sc.model}, {sc.estimator}", f"Dmax={sc.perturbation.dmax:g}",
+             f"η={sc.trigger.eta:g}", f"η₂={sc.trigger.eta2:g}", f"T={sc.T:g}s"]
+    line2 = f"R_com={m.r_com:.2f}%  P(q,T)={m.P_T:.3g}"
+    if sc.reference is not None:
+        line2 += f"  ‖ε₀(T)‖={m.eps0_T:.3g}"
+    if m.diverged:
+        line2 += "  DIVERGED"
+    return ", ".join(parts) + "\n" + line2 + f"  (seed {roll.seeds[b]})"
+
+
+def plot_episodes(rolls: Sequence, path: str | Path | None = None, *, b: int = 0,
+                  titles: Sequence[str] | None = None, dpi: int = 110):
+    """Paths + formation at T (top) and broadcast raster (bottom), one column per rollout; saved to ``path``."""
+    cols = len(rolls)
+    fig = _figure((5.2 * cols, 7.0))
+    axes = fig.subplots(2, cols, gridspec_kw={"height_ratios": [3, 1.2]}, squeeze=False)
+    for c, roll in enumerate(rolls):
+        _draw_formation(axes[0, c], roll, b)
+        _draw_raster(axes[1, c], roll, b)
+        title = titles[c] if titles is not None else _episode_title(roll, b)
+        axes[0, c].set_title(title, fontsize=8)
+        axes[1, c].set_title("communication events", fontsize=8)
+    fig.tight_layout()
+    if path is not None:
+        _save(fig, path, dpi)
+    return fig
+
+
+def plot_episode(roll, path: str | Path | None = None, *, b: int = 0, title: str | None = None, dpi: int = 110):
+    """One episode of a :class:`~etc_marl.rollout.Rollout` (positions must have been kept)."""
+    if roll.q.shape[0] == 0:
+        raise ValueError("plot_episode: the rollout has no positions (run it with keep_positions=True)")
+    return plot_episodes([roll], path, b=b, titles=None if title is None else [title], dpi=dpi)
+
+
+_GROUP_NAMES = {"eta": "η", "dmax": "Dmax"}
+
+
+def _group_label(group: str, value: float) -> str:
+    return f"{_GROUP_NAMES.get(group, group)}={value:g}"
+
+
+def _group(rows: Sequence[Mapping], key: str) -> dict[float, list[Mapping]]:
+    out: dict[float, list[Mapping]] = {}
+    for r in rows:
+        out.setdefault(float(r[key]), []).append(r)
+    return dict(sorted(out.items()))
+
+
+def plot_grid_curves(rows: Sequence[Mapping], metrics: Sequence[tuple[str, str]], path: str | Path | None = None, *,
+                     x: str = "dmax", group: str = "eta", title: str = "", logy: Sequence[str] = (),
+                     logx: bool = False, hlines: Mapping[str, tuple[float, str]] | None = None, dpi: int = 110):
+    """One panel per metric: ``<metric>_mean`` ± ``<metric>_std`` against ``x``, one curve per ``group`` value.
+
+    ``metrics``: (column prefix, axis label) pairs; ``logy``: prefixes drawn on a log axis; ``hlines``:
+    prefix → (value, label) of a horizontal reference line (e.g. a floor the paper reports).
+    """
+    k = len(metrics)
+    fig = _figure((4.6 * k, 3.9))
+    axes = fig.subplots(1, k, squeeze=False)
+    groups = _group(rows, group)
+    cmap = colormaps.get_cmap("viridis")
+    for a, (prefix, label) in enumerate(metrics):
+        ax = axes[0, a]
+        for gi, (gval, grows) in enumerate(groups.items()):
+            grows = sorted(grows, key=lambda r: float(r[x]))
+            xs = np.array([float(r[x]) for r in grows])
+            ys = np.array([float(r[f"{prefix}_mean"]) for r in grows])
+            es = np.array([float(r[f"{prefix}_std"]) for r in grows])
+            color = cmap(gi / max(1, len(groups) - 1))
+            ax.errorbar(xs, ys, yerr=np.nan_to_num(es), color=color, marker="o", ms=3, lw=1.2, capsize=2,
+                        label=_group_label(group, gval))
+        if prefix in logy:
+            ax.set_yscale("log")
+        if logx:
+            ax.set_xscale("symlog", linthresh=1.0)
+            ax.set_xlim(left=0.0)
+        if hlines and prefix in hlines:
+            v, lab = hlines[prefix]
+            ax.axhline(v, color="r", ls=":", lw=1.2, label=lab)
+        ax.set_xlabel({"dmax": "$D_{max}$", "eta": r"$\eta$"}.get(x, x))
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+        ax.set_title(f"({chr(ord('a') + a)})", fontsize=9)
+    axes[0, -1].legend(fontsize=7, loc="best")
+    if title:
+        fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    if path is not None:
+        _save(fig, path, dpi)
+    return fig
+
+
+def plot_scatter(rows: Sequence[Mapping], xcol: str, ycol: str, path: str | Path | None = None, *,
+                 xlabel: str = "", ylabel: str = "", group: str = "eta", logy: bool = False,
+                 vline: tuple[float, str] | None = None, title: str = "", dpi: int = 110):
+    """``ycol`` against ``xcol`` over the grid points, coloured by ``group`` (the paper's P(q,T) vs R_com)."""
+    fig = _figure((5.0, 3.9))
+    ax = fig.subplots()
+    groups = _group(rows, group)
+    cmap = colormaps.get_cmap("viridis")
+    for gi, (gval, grows) in enumerate(groups.items()):
+        xs = [float(r[xcol]) for r in grows]
+        ys = [float(r[ycol]) for r in grows]
+        ax.plot(xs, ys, "o", ms=4, color=cmap(gi / max(1, len(groups) - 1)), label=_group_label(group, gval))
+    if vline is not None:
+        ax.axvline(vline[0], color="r", ls=":", lw=1.2, label=vline[1])
+    if logy:
+        ax.set_yscale("log")
+    ax.set_xlabel(xlabel or xcol)
+    ax.set_ylabel(ylabel or ycol)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    if title:
+        ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    if path is not None:
+        _save(fig, path, dpi)
+    return fig
