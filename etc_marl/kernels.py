@@ -122,21 +122,32 @@ def _observe_episode(b, X, t, Q0, offsets, theta_min, theta_max, graph, prm, ipr
 
 
 @njit(cache=True)
-def _episode_slot(b, X, theta_msg, broadcast, d, T0, T1, active, Q0, offsets, theta_true, theta_min, theta_max,
-                  graph, prm, iprm, W, YS, P, eps0, gbar, sbar, sides, diverged):
-    if diverged[b] or not active[b]:
-        return
-    t0 = T0[b]
-    t1 = T1[b]
+def _episode_slot(b, X, theta_msg, broadcast, dbuf, dpos, dstride, slots, dt, active, Q0, offsets, theta_true,
+                  theta_min, theta_max, graph, prm, iprm, W, YS, P, eps0, gbar, sbar, sides, ctc, diverged,
+                  delivered, messages, last_bc):
     N = X.shape[1]
+    if not active[b]:  # not stepped (finished, or another episode is being reset): leave it as it is
+        return
+    if diverged[b]:  # a diverged episode does not move and sends nothing
+        for i in range(N):
+            delivered[b, i] = False
+            ctc[b, i] = False
+        slots[b] += 1
+        return
     S = X.shape[2]
     n = offsets.shape[1]
     p = theta_true.shape[1]
+    t0 = slots[b] * dt
+    t1 = (slots[b] + 1) * dt
     Xb = X[b]
     thm = theta_msg[b]
     # deliver this slot's messages: (q, q̇, θ̄) of the sender resets its estimate (eq: Init_hat(q)_ij)
     for i in range(N):
-        if broadcast[b, i]:
+        sent = broadcast[b, i]
+        delivered[b, i] = sent
+        if sent:
+            messages[b, i] += 1
+            last_bc[b, i] = slots[b]
             for k in range(2 * n + p):
                 Xb[i, 2 * n + p + k] = Xb[i, k]
             for k in range(p):
@@ -154,7 +165,8 @@ def _episode_slot(b, X, theta_msg, broadcast, d, T0, T1, active, Q0, offsets, th
     substeps = iprm[SUBSTEPS]
     h = (t1 - t0) / substeps
     Yb = YS[b]
-    db = d[b]
+    db = dbuf[b, dpos[b]]  # the slot's perturbation, held over the slot (decision 6)
+    dpos[b] += dstride
     for st in range(substeps):
         t = t0 + st * h
         _rhs(Xb, thm, t, k1, db, b, Q0, offsets, theta_true, graph, prm, iprm, n, p, Yb)
@@ -188,27 +200,39 @@ def _episode_slot(b, X, theta_msg, broadcast, d, T0, T1, active, Q0, offsets, th
         t_obs = t0
     _observe_episode(b, X, t_obs, Q0, offsets, theta_min, theta_max, graph, prm, iprm, n, p, YS,
                      P, eps0, gbar, sbar, sides)
+    # Theorem 1's decision for the next slot, from the sides just computed (a diverged episode sends nothing)
+    for i in range(N):
+        ctc[b, i] = (not bad) and (sides[b, i, 0] <= sides[b, i, 1] or sides[b, i, 2] >= sides[b, i, 3])
+    slots[b] += 1
 
 
 @njit(cache=True)
-def slot_serial(X, theta_msg, broadcast, d, T0, T1, active, Q0, offsets, theta_true, theta_min, theta_max, graph, prm,
-                iprm, W, YS, P, eps0, gbar, sbar, sides, diverged):
-    """One slot of every active episode, one after the other. Shapes: X [B, N, S], theta_msg [B, N, p],
-    broadcast [B, N] (bool), d [B, N, n], T0, T1 [B] (each episode's slot start and end: episodes keep
-    their own clocks), active [B] (bool), Q0 [B, n] (q₁*(0)), theta_true [N, p]; outputs P, eps0 [B],
-    gbar, sbar [B, N, n], sides [B, N, 4], diverged [B]."""
+def slot_serial(X, theta_msg, broadcast, dbuf, dpos, dstride, slots, dt, active, Q0, offsets, theta_true, theta_min,
+                theta_max, graph, prm, iprm, W, YS, P, eps0, gbar, sbar, sides, ctc, diverged, delivered, messages,
+                last_bc):
+    """One slot of every active episode, one after the other.
+
+    Shapes: X [B, N, S], theta_msg [B, N, p], broadcast [B, N] (bool), dbuf [B, C, N, n] (perturbations of
+    the coming slots; episode b uses dbuf[b, dpos[b]] and advances dpos[b] by dstride), slots [B] (each
+    episode's clock, advanced by one), active [B], Q0 [B, n] (q₁*(0)), theta_true [N, p]. Outputs: P, eps0
+    [B], gbar, sbar [B, N, n], sides [B, N, 4], ctc [B, N] (Theorem 1's decision for the next slot),
+    diverged [B], delivered [B, N], and the counters messages, last_bc [B, N].
+    """
     for b in range(X.shape[0]):
-        _episode_slot(b, X, theta_msg, broadcast, d, T0, T1, active, Q0, offsets, theta_true, theta_min, theta_max,
-                      graph, prm, iprm, W, YS, P, eps0, gbar, sbar, sides, diverged)
+        _episode_slot(b, X, theta_msg, broadcast, dbuf, dpos, dstride, slots, dt, active, Q0, offsets, theta_true,
+                      theta_min, theta_max, graph, prm, iprm, W, YS, P, eps0, gbar, sbar, sides, ctc, diverged,
+                      delivered, messages, last_bc)
 
 
 @njit(cache=True, parallel=True)
-def slot_parallel(X, theta_msg, broadcast, d, T0, T1, active, Q0, offsets, theta_true, theta_min, theta_max, graph,
-                  prm, iprm, W, YS, P, eps0, gbar, sbar, sides, diverged):
+def slot_parallel(X, theta_msg, broadcast, dbuf, dpos, dstride, slots, dt, active, Q0, offsets, theta_true,
+                  theta_min, theta_max, graph, prm, iprm, W, YS, P, eps0, gbar, sbar, sides, ctc, diverged, delivered,
+                  messages, last_bc):
     """As :func:`slot_serial`, episodes spread over threads with ``prange``."""
     for b in prange(X.shape[0]):
-        _episode_slot(b, X, theta_msg, broadcast, d, T0, T1, active, Q0, offsets, theta_true, theta_min, theta_max,
-                      graph, prm, iprm, W, YS, P, eps0, gbar, sbar, sides, diverged)
+        _episode_slot(b, X, theta_msg, broadcast, dbuf, dpos, dstride, slots, dt, active, Q0, offsets, theta_true,
+                      theta_min, theta_max, graph, prm, iprm, W, YS, P, eps0, gbar, sbar, sides, ctc, diverged,
+                      delivered, messages, last_bc)
 
 
 @njit(cache=True)

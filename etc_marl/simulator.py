@@ -126,6 +126,11 @@ class BatchSimulator:
         self._zero_d = np.zeros((B, N, n))
         self._arange = np.arange(B)
         self._started = np.zeros(B, dtype=np.bool_)
+        self._all_started = False
+        self._ctc = np.zeros((B, N), dtype=np.bool_)
+        self.delivered = np.zeros((B, N), dtype=np.bool_)  # the messages actually sent in the last slot
+        self._zero_dbuf = np.zeros((B, 1, N, n))
+        self._d_pos_zero = np.zeros(B, dtype=np.int64)
 
     # -- views of the state ----------------------------------------------------------------------------
     @property
@@ -253,6 +258,8 @@ class BatchSimulator:
         self.slots[idx] = 0
         self._d_pos[idx] = _CHUNK
         self._started[idx] = True
+        self._all_started = bool(self._started.all())
+        self._perturbed = bool(self.dmax.any())
         bc = np.zeros((self.B, N), dtype=np.bool_)
         bc[idx] = True
         active = np.zeros(self.B, dtype=np.bool_)
@@ -277,20 +284,23 @@ class BatchSimulator:
             theta[b] *= 1.0 + level * signs
         return theta
 
-    def _perturbation(self, active: np.ndarray) -> np.ndarray:
-        """This slot's d [B, N, n], components iid U(−Dmax/√3, Dmax/√3) (decision 6), for the active
-        episodes (each episode reads its own stream, so skipping or restarting others changes nothing)."""
-        if not self.dmax.any():
-            return self._zero_d
+    def _refill_perturbations(self, active: np.ndarray) -> None:
+        """Draw the next _CHUNK slots of d for the active episodes that used theirs up: components iid
+        U(−Dmax/√3, Dmax/√3) (decision 6), each episode from its own stream, so skipping or restarting
+        others changes nothing."""
         pos = self._d_pos
-        refill = np.flatnonzero(active & (pos == _CHUNK))
+        refill = np.flatnonzero(active & (pos >= _CHUNK))
         for b in refill.tolist():  # once per _CHUNK slots of an episode, not per step
             h = self.dmax[b] / np.sqrt(3.0)
             self._d[b] = self._rngs[b].uniform(-h, h, size=(_CHUNK, self.N, self.n))
         pos[refill] = 0
-        d = self._d[self._arange, np.minimum(pos, _CHUNK - 1)]
-        pos[active] += 1
-        return d
+
+    @property
+    def last_perturbation(self) -> np.ndarray:
+        """The d [B, N, n] of each episode's last slot (zeros without perturbation)."""
+        if not self.dmax.any():
+            return self._zero_d
+        return self._d[self._arange, np.maximum(self._d_pos - 1, 0)]
 
     def step(self, broadcast: np.ndarray) -> StepResult:
         """Advance every running episode by one slot with the broadcast decisions ``broadcast`` [B, N].
@@ -298,7 +308,7 @@ class BatchSimulator:
         Episodes that reached T are left as they are (reset them); a diverged episode does not move and
         sends nothing.
         """
-        if not np.all(self._started):
+        if not self._all_started:
             raise RuntimeError("call reset() before step()")
         running = self.slots < self.num_slots
         if not running.any():
@@ -313,20 +323,21 @@ class BatchSimulator:
         return self._advance(bc, running)
 
     def _advance(self, bc: np.ndarray, active: np.ndarray) -> StepResult:
-        bc = bc & (active & ~self.diverged)[:, None]
-        d = self._perturbation(active)
-        self.last_perturbation = d  # [B, N, n], the slot's d
-        T0 = self.slots * self.dt
-        T1 = (self.slots + 1) * self.dt
+        if self._perturbed:
+            if (self._d_pos[active] >= _CHUNK).any():
+                self._refill_perturbations(active)
+            dbuf, dstride = self._d, 1
+        else:
+            dbuf, dstride = self._zero_dbuf, 0
+            self._d_pos_zero[:] = 0
         W, YS = self._scratch
-        self._kernel(self.X, self.theta_msg, bc, d, T0, T1, active, self.q1s0, self.offsets, self._theta_true,
-                     self.theta_min, self.theta_max, self._graph_t, self._prm, self._iprm, W, YS, self.P, self.eps0,
-                     self.gbar, self.sbar, self.sides, self.diverged)
-        self.delivered = bc  # [B, N] the messages actually sent in this slot
-        self.messages += bc
-        self.last_broadcast[bc] = np.broadcast_to(self.slots[:, None], bc.shape)[bc]
-        self.slots[active] += 1
-        return StepResult(float(T1.max()), self.P, self.eps0, bc.sum(axis=1), self.diverged)
+        dpos = self._d_pos if dstride else self._d_pos_zero
+        self._kernel(self.X, self.theta_msg, bc, dbuf, dpos, dstride, self.slots, self.dt, active, self.q1s0,
+                     self.offsets, self._theta_true, self.theta_min, self.theta_max, self._graph_t, self._prm,
+                     self._iprm, W, YS, self.P, self.eps0, self.gbar, self.sbar, self.sides, self._ctc,
+                     self.diverged, self.delivered, self.messages, self.last_broadcast)
+        return StepResult(float(self.slots.max() * self.dt), self.P, self.eps0, self.delivered.sum(axis=1),
+                          self.diverged)
 
     # -- Theorem 1 -------------------------------------------------------------------------------------
     def trigger(self, eta: np.ndarray | float | None = None) -> np.ndarray:
@@ -334,7 +345,9 @@ class BatchSimulator:
 
         ``eta`` (scalar or [B, N]) replaces the scenario's η in condition (1).
         """
-        shift = 0.0 if eta is None else np.asarray(eta, dtype=np.float64) - self.scenario.trigger.eta
+        if eta is None:
+            return self._ctc.copy()  # computed by the kernel at the end of the slot
+        shift = np.asarray(eta, dtype=np.float64) - self.scenario.trigger.eta
         return trigger_condition(self.sides, shift) & ~self.diverged[:, None]
 
     def since_last_broadcast(self) -> np.ndarray:
@@ -346,3 +359,4 @@ class BatchSimulator:
         W, YS = self._scratch
         kn.observe(self.X, self.slots * self.dt, self.q1s0, self.offsets, self.theta_min, self.theta_max, self._graph_t,
                    self._prm, self._iprm, YS, self.P, self.eps0, self.gbar, self.sbar, self.sides)
+        self._ctc[:] = trigger_condition(self.sides) & ~self.diverged[:, None]
