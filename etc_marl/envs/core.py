@@ -247,16 +247,17 @@ class FormationBatch:
         sim = self.sim
         k0 = self.scenario.gains.k0
         # per-agent cost rates [B, N]: w_ε k₀‖ε_i‖² and the optional shaping w_e α_i‖e_i‖²
-        cost = np.zeros((self.B, self.N))
+        cost = 0.0
         if k0 > 0 and self.w_eps > 0:
-            cost += self.w_eps * k0 * np.sum(self.tracking_errors() ** 2, axis=-1)
+            cost = cost + self.w_eps * k0 * np.sum(self.tracking_errors() ** 2, axis=-1)
         if self.w_e > 0:
             e, _ = sim.estimation_errors()
-            cost += self.w_e * self.alpha * np.sum(e * e, axis=-1)
-        msgs = sim.delivered.astype(np.float64)
+            cost = cost + self.w_e * self.alpha * np.sum(e * e, axis=-1)
+        msgs = sim.delivered
         if self.reward_mode == "team":
-            r = -(self.w_P * sim.P + cost.sum(axis=1)) * sim.dt - self.lam * msgs.sum(axis=1) / self.N
-            return np.repeat(r[:, None], self.N, axis=1)
+            total = self.w_P * sim.P if np.isscalar(cost) else self.w_P * sim.P + cost.sum(axis=1)
+            r = -total * sim.dt - self.lam * np.count_nonzero(msgs, axis=1) / self.N
+            return np.broadcast_to(r[:, None], (self.B, self.N)).copy()
         g = sim.graph
         dev = (sim.q[:, g.edge_i] - sim.q[:, g.edge_j]) - (sim.offsets[g.edge_i] - sim.offsets[g.edge_j])
         Pi = (g.edge_w * np.sum(dev * dev, axis=-1)) @ self._share
@@ -267,9 +268,14 @@ class FormationBatch:
         sim = self.sim
         sides = sim.sides[b]
         rc = float(r_com(sim.messages[b].sum(), self.N, self.scenario.num_slots))
-        return [{"broadcast": bool(sim.delivered[b, i]), "P": float(sim.P[b]), "messages": int(sim.messages[b, i]),
-                 "r_com": rc, "margin1": float(sides[i, 1] - sides[i, 0]), "margin2": float(sides[i, 2] - sides[i, 3]),
-                 "diverged": bool(sim.diverged[b])} for i in range(self.N)]
+        P = float(sim.P[b])
+        div = bool(sim.diverged[b])
+        sent = sim.delivered[b].tolist()
+        msgs = sim.messages[b].tolist()
+        m1 = (sides[:, 1] - sides[:, 0]).tolist()
+        m2 = (sides[:, 2] - sides[:, 3]).tolist()
+        return [{"broadcast": sent[i], "P": P, "messages": msgs[i], "r_com": rc, "margin1": m1[i],
+                 "margin2": m2[i], "diverged": div} for i in range(self.N)]
 
     def state(self, b: int = 0) -> np.ndarray:
         """Global state of episode b for centralised critics: every agent's (q, q̇, q̂, q̂̇), P (float32)."""
