@@ -126,6 +126,7 @@ def train(scenario: Scenario | str | Path = "di-formation", *, action_mode: str 
     meta = {"action_mode": action_mode, "obs_normalization": obs_normalization, "lam": lam,
             "eta_max": venv.core.eta_max, "scenario": sc.to_dict(), "seed": seed, "reward_mode": reward_mode,
             "num_envs": num_envs, "git_revision": git_revision(), "ppo": kwargs, "env_kwargs": env_kwargs,
+            "eta_action": "unit" if venv.unit_eta else "raw",
             "command": command or " ".join(sys.argv)}
     started = time.time()
     prior_wall = 0.0

@@ -163,7 +163,7 @@ def test_same_trajectory_all_forms(name, mode):
     single = gym.make("etc_marl/Formation-v0", scenario=sc, action_mode=mode)
     vector = gym.make_vec("etc_marl/Formation-v0", num_envs=1, vectorization_mode="vector_entry_point", scenario=sc,
                           action_mode=mode)
-    shared = SharedPolicyVecEnv(sc, num_envs=1, action_mode=mode)
+    shared = SharedPolicyVecEnv(sc, num_envs=1, action_mode=mode, unit_eta=False)  # raw η, as the other forms
     high = float(par.action_space("agent_0").high[0]) if mode == "eta" else 50.0
     acts = sequence(mode, sc.num_slots - 1, N, high=high)
     po, _ = par.reset(seed=seed)
@@ -277,3 +277,21 @@ def test_supersuit_path_has_no_truncation_flag():
     for _ in range(L):
         _, _, dones, infos = v.step(np.zeros(N, np.int64))
     assert dones.all() and "TimeLimit.truncated" not in infos[0]
+
+
+def test_unit_eta_actions_map_onto_0_eta_max():
+    """eta mode's default [-1, 1] action is η = (a + 1)/2·eta_max: the same run as the raw space."""
+    sc = etc_marl.preset("ss-formation").replace(T=0.2)
+    unit = SharedPolicyVecEnv(sc, num_envs=2, action_mode="eta")
+    raw = SharedPolicyVecEnv(sc, num_envs=2, action_mode="eta", unit_eta=False)
+    assert unit.action_space.low[0] == -1.0 and unit.action_space.high[0] == 1.0
+    eta_max = raw.action_space.high[0]
+    for v in (unit, raw):
+        v.seed(4)
+        v.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        a = rng.uniform(-1.0, 1.0, size=(unit.num_envs, 1)).astype(np.float32)
+        ou, ru, _, _ = unit.step(a)
+        orr, rr, _, _ = raw.step((a.astype(np.float64) + 1.0) * 0.5 * eta_max)
+        assert np.array_equal(ou, orr) and np.array_equal(ru, rr)

@@ -110,4 +110,6 @@ class LearnedPolicy(BasePolicy):
         mean = out[..., 0]
         if not self.deterministic:
             mean = mean + np.exp(self.log_std[0]) * self._rng.standard_normal(mean.shape)
+        if self.meta.get("eta_action") == "unit":  # trained on [-1, 1] mapped onto [0, eta_max]
+            return (np.clip(mean, -1.0, 1.0) + 1.0) * (0.5 * self.eta_max)
         return np.clip(mean, 0.0, self.eta_max)  # SB3 clips Box actions to the space the same way

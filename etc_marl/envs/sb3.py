@@ -2,7 +2,10 @@
 
 ``SharedPolicyVecEnv(scenario, num_envs=B, **kwargs)`` exposes B×N sub-environments — entry b·N + i is
 agent i of episode b — each with one agent's local observation (25 floats) and action
-(``Discrete(2)`` or ``Box(0, eta_max, (1,))``), and steps the batched simulator once per ``step``. One
+(``Discrete(2)``, or in eta mode ``Box(-1, 1, (1,))`` mapped affinely onto η ∈ [0, eta_max] — SB3's
+Gaussian policies start at mean 0 with unit spread, so an unnormalised [0, eta_max] would pin η near 0 for
+the ship's scale; pass ``unit_eta=False`` for the raw space), and steps the batched simulator once per
+``step``. One
 policy acting on all entries is the paper's setting: every agent runs the same trigger on its own view.
 
 SB3 semantics: an episode that ends is reset at once (its N entries get ``done`` and their
@@ -31,11 +34,17 @@ SYMLOG_BOUND = 1000.0
 RAW_BOUND = float(np.finfo(np.float32).max)
 
 
+def unit_to_eta(a: np.ndarray, eta_max: float) -> np.ndarray:
+    """[-1, 1] → [0, eta_max], affinely (values outside are clipped, as SB3 clips to the space)."""
+    return (np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0) + 1.0) * (0.5 * eta_max)
+
+
 class SharedPolicyVecEnv(VecEnv):
     """B episodes × N agents as B·N SB3 sub-environments (see the module docstring)."""
 
-    def __init__(self, scenario="di-formation", num_envs: int = 1, **kwargs):
+    def __init__(self, scenario="di-formation", num_envs: int = 1, unit_eta: bool = True, **kwargs):
         self.core = FormationBatch(scenario, num_envs, **kwargs)
+        self.unit_eta = bool(unit_eta) and self.core.action_mode == "eta"
         self.B, self.N = self.core.B, self.core.N
         bound = SYMLOG_BOUND if self.core.obs_normalization == "symlog" else RAW_BOUND
         self._bound = bound
@@ -43,7 +52,8 @@ class SharedPolicyVecEnv(VecEnv):
         if self.core.action_mode == "broadcast":
             act_space = spaces.Discrete(2)
         else:
-            act_space = spaces.Box(np.float32(0.0), np.float32(self.core.eta_max), (1,), np.float32)
+            low, high = (-1.0, 1.0) if self.unit_eta else (0.0, self.core.eta_max)
+            act_space = spaces.Box(np.float32(low), np.float32(high), (1,), np.float32)
         self.render_mode = None
         super().__init__(self.B * self.N, obs_space, act_space)
         self._actions: np.ndarray | None = None
@@ -78,6 +88,8 @@ class SharedPolicyVecEnv(VecEnv):
             a = a.reshape(self.B, self.N)
         else:
             a = a.reshape(self.B, self.N, -1)
+            if self.unit_eta:
+                a = unit_to_eta(a, core.eta_max)
         decisions = core.check_actions(a)
         obs, rew, term, trunc = core.step(decisions)
         done_ep = term | trunc
