@@ -101,6 +101,8 @@ def _build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--resume", action="store_true", help="continue from DIR/checkpoint.zip")
     tr.add_argument("--reward-mode", choices=("team", "local"), default="local")
     tr.add_argument("--w-e", type=float, default=1.0, metavar="X", help="shaping weight of ‖e_i‖² (1.0)")
+    tr.add_argument("--eta-space", choices=("unit", "raw"), default="unit",
+                    help="eta mode's action: [-1, 1] mapped onto [0, eta_max] (unit, default) or [0, eta_max] (raw)")
 
     tf = sub.add_parser("train-front", help="train one policy per λ (resumable)",
                         description="One PPO policy per λ and action mode, skipping the finished ones.")
@@ -239,7 +241,8 @@ def train_cmd(args: argparse.Namespace) -> int:
     out = args.out or f"runs/{sc.name}-{args.action_mode}-lam{args.lam:g}"
     path = train(sc, action_mode=args.action_mode, lam=args.lam, timesteps=args.timesteps, num_envs=args.num_envs,
                  seed=args.seed, out=out, resume=args.resume, reward_mode=args.reward_mode,
-                 env_kwargs={"w_e": args.w_e}, command=" ".join([PROG, *sys.argv[1:]]))
+                 env_kwargs={"w_e": args.w_e, "unit_eta": args.eta_space == "unit"},
+                 command=" ".join([PROG, *args.argv]))
     print(f"policy written to {path} (sidecar {path.with_suffix('.json')})")
     return 0
 
@@ -263,7 +266,9 @@ def train_front_cmd(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
+    args.argv = argv
     if args.command is None:
         parser.print_help(sys.stderr)
         return 2
