@@ -28,9 +28,9 @@ POLICY_NAMES = ("analytic", "periodic", "static", "random", "learned")
 DEFAULT_POLICIES = ("analytic", "periodic", "static", "random", "learned")
 #: held-out seeds: training and tuning use seeds below this
 HELD_OUT_SEED = 1_000_000
-PERIODS = (1, 2, 3, 4, 6, 8, 12, 16, 25, 50)
-SIGMAS = (0.001, 0.003, 0.01, 0.03, 0.1, 0.3, 1.0)
-ETA_FACTORS = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
+PERIODS = (1, 2, 3, 4, 5, 6, 8, 10, 12, 14, 16, 18, 20, 22, 25, 30, 35, 40, 50)
+SIGMAS = (0.001, 0.003, 0.01, 0.03, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0, 1.5)
+ETA_FACTORS = (0.0, 0.1, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0, 8.0)
 
 
 def eta_grid(scenario: Scenario) -> list[float]:

@@ -144,3 +144,20 @@ def test_message_saving_picks_the_cheapest_baseline_at_least_as_good():
     saving, idx = message_saving(point, base)
     assert idx == 2 and saving == pytest.approx(0.5)
     assert message_saving({"messages": 1, "P_T": 0.1, "P_tail": 0.1}, base) == (None, None)
+
+
+@pytest.mark.parametrize("scenario", ["di-formation", "ss-formation", "di-tracking"])
+def test_shipped_policies_load_and_act_without_torch(scenario):
+    """The policies under etc_marl/policies/ match this version's observation layout (else: retrain)."""
+    from etc_marl.baselines import LearnedPolicy
+    from etc_marl.policies import shipped_policies
+
+    paths = shipped_policies(scenario)
+    assert paths, f"no shipped policy for {scenario}"
+    sc = preset(scenario)
+    for p in paths:
+        pol = LearnedPolicy(p)
+        assert pol.meta["scenario"]["name"] == scenario and pol.action_mode == "eta"
+        pol.reset(2, sc)
+        eta = pol(np.zeros((2, sc.N, OBS_DIM), np.float32))
+        assert eta.shape == (2, sc.N) and np.all((eta >= 0) & (eta <= pol.eta_max))
