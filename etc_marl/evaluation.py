@@ -155,13 +155,16 @@ def write_summaries(summaries: list[Summary], path: str | Path) -> None:
     Path(path).write_text(json.dumps([s.row() for s in summaries], indent=2))
 
 
-def message_saving(point: dict, baselines: list[dict],
-                   keys: Iterable[str] = FRONT_KEYS) -> tuple[float | None, int | None]:
+def message_saving(point: dict, baselines: list[dict], keys: Iterable[str] = FRONT_KEYS,
+                   rtol: float = 0.0) -> tuple[float | None, int | None]:
     """How many fewer messages ``point`` sends than the cheapest baseline that is at least as good on every
     error key (``keys`` other than "messages"): (1 − N_m/N_m,baseline, index of that baseline), or
-    (None, None) when no baseline reaches the point's errors. N_m counts the t = 0 messages."""
+    (None, None) when no baseline reaches the point's errors. N_m counts the t = 0 messages.
+
+    ``rtol`` counts a baseline as good enough when its error is within (1 + rtol) of the point's: with
+    rtol = 0 a difference far inside the seeds' spread (4e-6 of P) can decide the comparison."""
     errs = [k for k in keys if k != "messages"]
-    ok = [i for i, b in enumerate(baselines) if all(b[k] <= point[k] for k in errs)]
+    ok = [i for i, b in enumerate(baselines) if all(b[k] <= point[k] * (1.0 + rtol) for k in errs)]
     if not ok:
         return None, None
     best = min(ok, key=lambda i: baselines[i]["messages"])
