@@ -220,7 +220,7 @@ def plot_front(summaries: list[Summary], scenario: Scenario, path: Path) -> None
     markers = {"analytic": "o", "periodic": "s", "static": "^", "random": "x", "learned": "*"}
     for ax, key, title in ((axes[0], "P_T", "P(q,T)"), (axes[1], "P_tail", "P_tail (mean of P over the last quarter)")):
         for name in markers:
-            pts = [s for s in summaries if s.policy == name]
+            pts = sorted((s for s in summaries if s.policy == name), key=lambda s: s.mean["r_com"])
             if not pts:
                 continue
             x = [s.mean["r_com"] for s in pts]
