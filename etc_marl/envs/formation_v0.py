@@ -71,7 +71,7 @@ from pettingzoo.utils import parallel_to_aec, wrappers
 
 from ..observation import OBS_DIM
 from .core import FormationBatch
-from .render import FormationRenderer
+from .render import FormationRenderer, render
 
 __all__ = ["FormationParallelEnv", "env", "parallel_env", "raw_env"]
 
@@ -167,17 +167,7 @@ class FormationParallelEnv(ParallelEnv, EzPickle):
         return observations, rewards, terminations, truncations, infos
 
     def render(self):
-        if self.render_mode is None:
-            import gymnasium
-
-            gymnasium.logger.warn("render() called without a render_mode: pass render_mode='rgb_array' or 'human'")
-            return None
-        if self._renderer is None:
-            self._renderer = FormationRenderer(self.core.sim)
-        if self.render_mode == "rgb_array":
-            return self._renderer.frame(0)
-        self._renderer.show(0)
-        return None
+        return render(self, self.render_mode)
 
     def state(self) -> np.ndarray:
         return self.core.state(0)

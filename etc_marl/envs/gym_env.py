@@ -29,9 +29,10 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from ..metrics import r_com
 from ..observation import OBS_DIM
 from .core import FormationBatch
-from .render import FormationRenderer
+from .render import FormationRenderer, render
 
 SYMLOG_BOUND = 1000.0  # symlog of any finite float64 is below 710
 RAW_BOUND = float(np.finfo(np.float32).max)
@@ -101,19 +102,11 @@ class FormationGymEnv(gym.Env):
     def _info(self) -> dict:
         sim = self.core.sim
         return {"P": float(sim.P[0]), "messages": int(sim.messages[0].sum()),
-                "r_com": 100.0 * float(sim.messages[0].sum()) / (sim.N * sim.num_slots),
+                "r_com": float(r_com(sim.messages[0].sum(), sim.N, sim.num_slots)),
                 "broadcast": sim.delivered[0].copy(), "diverged": bool(sim.diverged[0])}
 
     def render(self):
-        if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode")
-            return None
-        if self._renderer is None:
-            self._renderer = FormationRenderer(self.core.sim)
-        if self.render_mode == "rgb_array":
-            return self._renderer.frame(0)
-        self._renderer.show(0)
-        return None
+        return render(self, self.render_mode)
 
     def close(self):
         if self._renderer is not None:

@@ -84,3 +84,19 @@ class FormationRenderer:
 
             plt.close(self._window)
             self._window = None
+
+
+def render(env, mode: str | None):
+    """``env.render()`` of the env forms: a frame of episode 0 (``"rgb_array"``), a window (``"human"``), or a
+    warning without a render mode. The renderer is made on first use and kept in ``env._renderer``."""
+    if mode is None:
+        import gymnasium
+
+        gymnasium.logger.warn("render() called without a render_mode: pass render_mode='rgb_array' or 'human'")
+        return None
+    if env._renderer is None:
+        env._renderer = FormationRenderer(env.core.sim)
+    if mode == "rgb_array":
+        return env._renderer.frame(0)
+    env._renderer.show(0)
+    return None
