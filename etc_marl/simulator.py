@@ -10,6 +10,9 @@ slot's perturbation drawn and everything integrated over [t, t + Δt); P, ‖ε�
 are then available at t + Δt. ``reset`` owns the t = 0 broadcast (decision 8): it delivers and counts the
 N initial messages and integrates slot 0, so an episode has T/Δt − 1 decisions.
 
+Each episode keeps its own clock (``slots`` [B]), so ``reset(episodes=...)`` restarts some episodes while
+the others go on, as an autoresetting vector environment needs.
+
 Random draws: episode b has its own ``numpy.random.Generator`` seeded with its seed (``seed + b`` when one
 int is given, as Gymnasium's vector envs do), drawn outside the compiled kernel in chunks of slots. The
 draws of an episode depend only on its seed, so a batch equals B single episodes bit for bit. Per episode,
@@ -101,8 +104,7 @@ class BatchSimulator:
         self._kernel = kn.slot_parallel if self.parallel else kn.slot_serial
         self.dt = sc.dt
         self.num_slots = sc.num_slots
-        self.bound = Bound = convergence_bound(sc)
-        del Bound
+        self.bound = convergence_bound(sc)  # Theorem 1's c₃, ξ and why ξ is infinite when it is
         # per-episode Dmax (the scenario's unless reset(dmax=...) draws another, e.g. domain randomisation)
         self.dmax = np.full(B, sc.perturbation.dmax)
         # state and outputs
@@ -123,7 +125,6 @@ class BatchSimulator:
         self._rngs: list[np.random.Generator | None] = [None] * B
         self._d = np.zeros((B, _CHUNK, N, n))
         self._d_pos = np.full(B, _CHUNK, dtype=np.int64)
-        self._zero_d = np.zeros((B, N, n))
         self._arange = np.arange(B)
         self._started = np.zeros(B, dtype=np.bool_)
         self._all_started = False
@@ -299,7 +300,7 @@ class BatchSimulator:
     def last_perturbation(self) -> np.ndarray:
         """The d [B, N, n] of each episode's last slot (zeros without perturbation)."""
         if not self.dmax.any():
-            return self._zero_d
+            return self._zero_dbuf[:, 0]
         return self._d[self._arange, np.maximum(self._d_pos - 1, 0)]
 
     def step(self, broadcast: np.ndarray) -> StepResult:
