@@ -92,7 +92,8 @@ def _build_parser() -> argparse.ArgumentParser:
     tr = sub.add_parser("train", help="train a PPO triggering policy (needs the rl extra)",
                         description="stable-baselines3 PPO on SharedPolicyVecEnv; resumable; exports numpy weights.")
     tr.add_argument("--scenario", required=True, metavar="PRESET|FILE")
-    tr.add_argument("--action-mode", choices=("broadcast", "eta"), default="eta")
+    tr.add_argument("--action-mode", choices=("broadcast", "eta"), default="broadcast",
+                    help="broadcast (default) or eta (PPO picks Theorem 1's η; trains more reliably, see RESULTS)")
     tr.add_argument("--lambda", dest="lam", type=float, default=0.01, metavar="X", help="message penalty λ")
     tr.add_argument("--timesteps", type=int, default=600_000, metavar="N", help="agent-steps (600000)")
     tr.add_argument("--num-envs", type=int, default=64, metavar="B", help="episodes per batch (64)")

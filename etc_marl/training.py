@@ -131,8 +131,12 @@ def train(scenario: Scenario | str | Path = "di-formation", *, action_mode: str 
     started = time.time()
     prior_wall = 0.0
     if resume and ckpt.exists():
-        model = PPO.load(ckpt, env=venv, device="cpu")
         st = json.loads(state_file.read_text()) if state_file.exists() else {}
+        for key in ("action_mode", "lam", "reward_mode", "obs_normalization"):
+            if key in st and st[key] != meta[key]:
+                raise ValueError(f"resume {out}: the checkpoint was trained with {key} = {st[key]!r}, this run asks "
+                                 f"for {meta[key]!r}: pass the same value or another --out")
+        model = PPO.load(ckpt, env=venv, device="cpu")
         prior_wall = float(st.get("wall_seconds", 0.0))
         print(f"resuming from {ckpt} at {model.num_timesteps} steps", file=sys.stderr)
     else:
@@ -183,7 +187,9 @@ def train(scenario: Scenario | str | Path = "di-formation", *, action_mode: str 
         m.save(tmp)
         os.replace(tmp, ckpt)
         _atomic_write(state_file, json.dumps({"num_timesteps": int(m.num_timesteps),
-                                              "wall_seconds": time.time() - started + prior_wall}))
+                                              "wall_seconds": time.time() - started + prior_wall,
+                                              **{k: meta[k] for k in ("action_mode", "lam", "reward_mode",
+                                                                      "obs_normalization")}}))
 
     remaining = timesteps - done_steps
     if remaining > 0:

@@ -82,3 +82,48 @@ def test_sidecar_is_validated(trained, tmp_path):
     dst.with_suffix(".json").unlink()
     with pytest.raises(FileNotFoundError, match="json"):
         LearnedPolicy(dst)
+
+
+def test_resume_after_kill_9(tmp_path):
+    """A run killed with SIGKILL after a checkpoint resumes from that checkpoint's step count."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "etc_marl.cli", "train", "--scenario", "di-formation", "--timesteps", "400000",
+           "--num-envs", "4", "--out", str(out), "--seed", "0"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    state = out / "state.json"
+    deadline = time.time() + 240
+    try:
+        while not state.exists() and time.time() < deadline:
+            time.sleep(0.2)
+        assert state.exists(), "no checkpoint written"
+        time.sleep(0.5)
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+    saved = json.loads(state.read_text())["num_timesteps"]
+    assert 0 < saved < 400000
+    assert not (out / "policy.npz").exists(), "the run was killed before it finished"
+    model = PPO.load(out / "checkpoint.zip", device="cpu")  # the checkpoint on disk is complete
+    assert model.num_timesteps == saved
+    with pytest.raises(ValueError, match="action_mode"):
+        train("di-formation", action_mode="eta", timesteps=saved + 2000, num_envs=4, out=out, resume=True)
+    path = train("di-formation", timesteps=saved + 2000, num_envs=4, out=out, resume=True, progress=False,
+                 env_kwargs={"w_e": 1.0}, reward_mode="local")
+    meta = json.loads(path.with_suffix(".json").read_text())
+    assert saved + 2000 <= meta["timesteps"] < saved + 2000 + 4 * 6 * 32 * 2
+
+
+def test_train_front_skips_finished_policies(tmp_path):
+    from etc_marl.training import train_front
+
+    paths = train_front(SC, lams=(0.01, 0.1), out=tmp_path, timesteps=800, num_envs=2, progress=False)
+    assert [p.parent.name for p in paths] == ["broadcast_lam0.01", "broadcast_lam0.1"]
+    stamps = [p.stat().st_mtime_ns for p in paths]
+    again = train_front(SC, lams=(0.01, 0.1), out=tmp_path, timesteps=800, num_envs=2, progress=False)
+    assert again == paths and [p.stat().st_mtime_ns for p in again] == stamps
