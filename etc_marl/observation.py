@@ -65,7 +65,7 @@ def check_normalization(value: str) -> str:
 
 
 @njit(cache=True)
-def _fill(X, gbar, sbar, sides, since, qs, qsd, n, p, symlog_on, out):
+def _fill(X, gbar, sbar, sides, slots, last_bc, qs, qsd, n, p, symlog_on, out):
     """The compiled body of :func:`local_observations` (one pass, no temporaries)."""
     B, N = X.shape[0], X.shape[1]
     QH = 2 * n + p
@@ -86,7 +86,7 @@ def _fill(X, gbar, sbar, sides, since, qs, qsd, n, p, symlog_on, out):
                 row[18 + k] = sides[b, i, k]
             row[22] = sides[b, i, 1] - sides[b, i, 0]
             row[23] = sides[b, i, 2] - sides[b, i, 3]
-            row[24] = since[b, i]
+            row[24] = slots[b] - 1 - last_bc[b, i]  # slots since the last broadcast (0 right after one)
             for k in range(OBS_DIM):
                 x = row[k]
                 if symlog_on:
@@ -109,7 +109,7 @@ def local_observations(sim, normalization: str = "symlog", out: np.ndarray | Non
     else:
         qs, qsd_full = sim.reference()
         qsd = qsd_full[:, 0]
-    _fill(sim.X, sim.gbar, sim.sbar, sim.sides, sim.since_last_broadcast(), qs, qsd, sim.n, sim.p,
+    _fill(sim.X, sim.gbar, sim.sbar, sim.sides, sim.slots, sim.last_broadcast, qs, qsd, sim.n, sim.p,
           normalization == "symlog", out)
     return out
 

@@ -157,6 +157,8 @@ class FormationBatch:
 
         Raises ValueError naming the agent, the value and the expected space.
         """
+        if self.action_mode == "broadcast" and isinstance(value, int | np.integer) and value in (0, 1):
+            return bool(value)  # the common case, without building an array
         a = np.asarray(value)
         if self.action_mode == "broadcast":
             if a.shape != () or a.dtype.kind not in "biu" or a.item() not in (0, 1):
