@@ -15,7 +15,7 @@ from . import vec3
 from .dynamics import coriolis_mul, mass_mul, regressor3
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def sliding_terms(gb, gbd, qdi, qsd, qsdd, kp):
     """(s̄_i, p̄_i, p̄̇_i) from ḡ_i, ḡ̇_i, q̇_i and the reference velocity/acceleration."""
     sb = vec3.axpy(kp, gb, vec3.sub(qdi, qsd))
@@ -24,14 +24,14 @@ def sliding_terms(gb, gbd, qdi, qsd, qsdd, kp):
     return sb, pb, pbd
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def control_input(model, T, r, o, qi, qdi, sb, gb, pb, pbd, ks, kg):
     """τ_i of eq:Control input with tracking: Y θ̄ = M̄ p̄̇ + C̄ p̄ with M̄, C̄ built from θ̄ (A3)."""
     y_theta = vec3.add(mass_mul(model, T, r, o, qi, pbd), coriolis_mul(model, T, r, o, qi, qdi, pb))
     return vec3.sub(vec3.scale(-1.0, vec3.axpy(ks, sb, vec3.scale(kg, gb))), y_theta)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def adaptation_rate(model, gamma, qi, qdi, pbd, pb, sb, Y, out, r, o):
     """out[r, o:o+p] = θ̄̇_i = γ Yᵀ s̄_i (eq:Calcul dot(Theta)-1); Y [n, p] is scratch."""
     p = Y.shape[1]

@@ -21,7 +21,7 @@ CONSTANT, ACCURATE = 0, 1
 ESTIMATOR_ID = {"constant": CONSTANT, "accurate": ACCURATE}
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def accurate_estimator_rhs(model, Xb, i, THH, THM, thm_row, qh, qhd, qs, qsd, qsdd, kp, kg, ks, k0, gamma, Y,
                            out, QHD):
     """Accurate estimator of agent i: writes q̂̈_i to out[i, QHD:] and θ̂̇_i to out[i, THH:].

@@ -56,7 +56,7 @@ def formation_gradient(q: np.ndarray, offsets: np.ndarray, K: np.ndarray) -> np.
     return K.sum(axis=1)[:, None] * dev - np.einsum("ij,...jn->...in", K, dev)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def potential_energy_episode(q, offsets, edge_i, edge_j, edge_w):
     """P(q, t) (eq:PotEnergy) of one episode, q: [N, n]."""
     n = q.shape[1]
@@ -72,7 +72,7 @@ def potential_energy_episode(q, offsets, edge_i, edge_j, edge_w):
     return P
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def formation_gradient_bar(i, Xb, n, QH, QHD, qi, qdi, offsets, nbr_ptr, nbr_idx, nbr_w, k0, eps_i, epsd_i):
     """(ḡ_i, ḡ̇_i) as 3-tuples (eq:gibar and its time derivative) for agent i, from its own state and its
     estimates of its neighbours: r̄_ij = q_i − q̂_j, dr̄_ij = q̇_i − q̂̇_j (eq:Calcul_bar(gi)), plus k₀ ε_i.

@@ -17,12 +17,17 @@ deliver the messages of ``broadcast[B, N]`` (reset the estimates), integrate [t,
 ``substeps`` steps and the slot's perturbation ``d[B, N, n]`` held (decisions 6, 13), then evaluate P,
 ‖ε₀‖, ḡ, s̄ and Theorem 1's sides at t + Δt. An episode whose state becomes non-finite or leaves ``bound``
 is put back to its state at the start of the slot and flagged ``diverged``; later slots skip it.
+
+The compiled functions are built with ``_nrt=False``: they never allocate, and without numba's runtime
+no array argument or view is reference-counted. With it, every call of the right-hand side paid ~30
+atomic increments/decrements for its array arguments, half of the kernel's time (measured: 2× on one
+core). Scratch space is one set per thread (``get_thread_id()``), reused for every episode it steps.
 """
 
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import get_num_threads, get_thread_id, njit, prange
 
 from . import vec3
 from .control import adaptation_rate, control_input, sliding_terms
@@ -47,7 +52,7 @@ def state_size(n: int, p: int) -> int:
     return 4 * n + 2 * p
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def _agent_terms(i, Xb, n, p, ref, offsets, graph, prm):
     """Agent i's q_i, q̇_i, reference (q_i*, q̇*, q̈*) and ḡ_i, s̄_i, p̄_i, p̄̇_i (3-tuples)."""
     qi = vec3.load(Xb, i, 0, n)
@@ -62,7 +67,7 @@ def _agent_terms(i, Xb, n, p, ref, offsets, graph, prm):
     return qi, qdi, qs, qsd, qsdd, gb, sb, pb, pbd
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _rhs(Xb, thm_b, t, out, d_b, b, Q0, offsets, theta_true, graph, prm, iprm, n, p, Y):
     """out[N, S] = dX/dt of one episode at time t (closed loop with the estimators)."""
     model = iprm[MODEL]
@@ -96,8 +101,8 @@ def _rhs(Xb, thm_b, t, out, d_b, b, Q0, offsets, theta_true, graph, prm, iprm, n
                 out[i, k] = 0.0
 
 
-@njit(cache=True)
-def _observe_episode(b, X, t, Q0, offsets, theta_min, theta_max, graph, prm, iprm, n, p, YS,
+@njit(cache=True, _nrt=False)
+def _observe_episode(b, w, X, t, Q0, offsets, theta_min, theta_max, graph, prm, iprm, n, p, YS,
                      P, eps0, gbar, sbar, sides):
     """P, ‖ε₀‖, ḡ, s̄ and Theorem 1's sides of episode b at time t (no integration)."""
     Xb = X[b]
@@ -108,7 +113,7 @@ def _observe_episode(b, X, t, Q0, offsets, theta_min, theta_max, graph, prm, ipr
     if iprm[REF_MODE] != FORMATION_ONLY:
         e0 = vec3.norm(vec3.sub(vec3.load(Xb, 0, 0, n), ref[0]))
     eps0[b] = e0
-    Yb = YS[b]
+    Yb = YS[w]
     gb_b = gbar[b]
     sb_b = sbar[b]
     sd_b = sides[b]
@@ -121,8 +126,8 @@ def _observe_episode(b, X, t, Q0, offsets, theta_min, theta_max, graph, prm, ipr
                       prm[ALPHA_M], prm[ETA], prm[ETA2], Yb, sd_b, i)
 
 
-@njit(cache=True)
-def _episode_slot(b, X, theta_msg, broadcast, dbuf, dpos, dstride, slots, dt, active, Q0, offsets, theta_true,
+@njit(cache=True, _nrt=False)
+def _episode_slot(b, w, X, theta_msg, broadcast, dbuf, dpos, dstride, slots, dt, active, Q0, offsets, theta_true,
                   theta_min, theta_max, graph, prm, iprm, W, YS, P, eps0, gbar, sbar, sides, ctc, diverged,
                   delivered, messages, last_bc):
     N = X.shape[1]
@@ -152,7 +157,7 @@ def _episode_slot(b, X, theta_msg, broadcast, dbuf, dpos, dstride, slots, dt, ac
                 Xb[i, 2 * n + p + k] = Xb[i, k]
             for k in range(p):
                 thm[i, k] = Xb[i, 2 * n + k]
-    Wb = W[b]
+    Wb = W[w]
     x0 = Wb[X0]
     xt = Wb[XT]
     k1 = Wb[K1]
@@ -164,7 +169,7 @@ def _episode_slot(b, X, theta_msg, broadcast, dbuf, dpos, dstride, slots, dt, ac
             x0[i, k] = Xb[i, k]
     substeps = iprm[SUBSTEPS]
     h = (t1 - t0) / substeps
-    Yb = YS[b]
+    Yb = YS[w]
     db = dbuf[b, dpos[b]]  # the slot's perturbation, held over the slot (decision 6)
     dpos[b] += dstride
     for st in range(substeps):
@@ -198,7 +203,7 @@ def _episode_slot(b, X, theta_msg, broadcast, dbuf, dpos, dstride, slots, dt, ac
                 Xb[i, k] = x0[i, k]
         diverged[b] = True
         t_obs = t0
-    _observe_episode(b, X, t_obs, Q0, offsets, theta_min, theta_max, graph, prm, iprm, n, p, YS,
+    _observe_episode(b, w, X, t_obs, Q0, offsets, theta_min, theta_max, graph, prm, iprm, n, p, YS,
                      P, eps0, gbar, sbar, sides)
     # Theorem 1's decision for the next slot, from the sides just computed (a diverged episode sends nothing)
     for i in range(N):
@@ -206,7 +211,7 @@ def _episode_slot(b, X, theta_msg, broadcast, dbuf, dpos, dstride, slots, dt, ac
     slots[b] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def slot_serial(X, theta_msg, broadcast, dbuf, dpos, dstride, slots, dt, active, Q0, offsets, theta_true, theta_min,
                 theta_max, graph, prm, iprm, W, YS, P, eps0, gbar, sbar, sides, ctc, diverged, delivered, messages,
                 last_bc):
@@ -219,32 +224,34 @@ def slot_serial(X, theta_msg, broadcast, dbuf, dpos, dstride, slots, dt, active,
     diverged [B], delivered [B, N], and the counters messages, last_bc [B, N].
     """
     for b in range(X.shape[0]):
-        _episode_slot(b, X, theta_msg, broadcast, dbuf, dpos, dstride, slots, dt, active, Q0, offsets, theta_true,
+        _episode_slot(b, 0, X, theta_msg, broadcast, dbuf, dpos, dstride, slots, dt, active, Q0, offsets, theta_true,
                       theta_min, theta_max, graph, prm, iprm, W, YS, P, eps0, gbar, sbar, sides, ctc, diverged,
                       delivered, messages, last_bc)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, _nrt=False, parallel=True)
 def slot_parallel(X, theta_msg, broadcast, dbuf, dpos, dstride, slots, dt, active, Q0, offsets, theta_true,
                   theta_min, theta_max, graph, prm, iprm, W, YS, P, eps0, gbar, sbar, sides, ctc, diverged, delivered,
                   messages, last_bc):
     """As :func:`slot_serial`, episodes spread over threads with ``prange``."""
     for b in prange(X.shape[0]):
-        _episode_slot(b, X, theta_msg, broadcast, dbuf, dpos, dstride, slots, dt, active, Q0, offsets, theta_true,
-                      theta_min, theta_max, graph, prm, iprm, W, YS, P, eps0, gbar, sbar, sides, ctc, diverged,
-                      delivered, messages, last_bc)
+        _episode_slot(b, get_thread_id(), X, theta_msg, broadcast, dbuf, dpos, dstride, slots, dt, active, Q0,
+                      offsets, theta_true, theta_min, theta_max, graph, prm, iprm, W, YS, P, eps0, gbar, sbar, sides,
+                      ctc, diverged, delivered, messages, last_bc)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def observe(X, T, Q0, offsets, theta_min, theta_max, graph, prm, iprm, YS, P, eps0, gbar, sbar, sides):
     """P, ‖ε₀‖, ḡ, s̄ and Theorem 1's sides of every episode at its time T[b], without integrating."""
     n = offsets.shape[1]
     p = theta_min.shape[0]
     for b in range(X.shape[0]):
-        _observe_episode(b, X, T[b], Q0, offsets, theta_min, theta_max, graph, prm, iprm, n, p, YS,
+        _observe_episode(b, 0, X, T[b], Q0, offsets, theta_min, theta_max, graph, prm, iprm, n, p, YS,
                          P, eps0, gbar, sbar, sides)
 
 
 def empty_scratch(B: int, N: int, n: int, p: int) -> tuple[np.ndarray, np.ndarray]:
-    """Scratch buffers (W [B, 6, N, S], YS [B, n, p]) of the kernels for B episodes."""
-    return np.zeros((B, N_STAGE, N, state_size(n, p))), np.zeros((B, n, p))
+    """Scratch buffers (W [T, 6, N, S], YS [T, n, p]) of the kernels, one per thread (T = numba's threads):
+    a thread reuses its own small, cache-hot scratch for every episode it steps."""
+    T = max(1, get_num_threads())
+    return np.zeros((T, N_STAGE, N, state_size(n, p))), np.zeros((T, n, p))

@@ -15,7 +15,7 @@ MODE_ID = {"velocity": VELOCITY, "position": POSITION}
 OMEGA = 0.4
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def reference3(mode, t, Q0, b, n):
     """(q₁*(t), q̇₁*(t), q̈₁*(t)) as 3-tuples; q₁*(0) = Q0[b, :n] in velocity mode.
 
@@ -37,7 +37,7 @@ def reference3(mode, t, Q0, b, n):
     return (q0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def reference_eval(mode, t, q1s0, out):
     """Write q₁*(t), q̇₁*(t), q̈₁*(t) into out[0], out[1], out[2] (out: [3, n]; q1s0 [n])."""
     n = out.shape[1]

@@ -35,7 +35,7 @@ def theta_bounds(theta_nominal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.minimum(a, b), np.maximum(a, b)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def trigger_sides(model, i, Xb, n, p, qi, qdi, gb, sb, pb, pbd, qsd, nbr_ptr, nbr_idx, nbr_w,
                   theta_min, theta_max, kp, kg, ks, b, kM, kC, alpha_M, eta, eta2, Y, out, r):
     """The four sides of Theorem 1's conditions for agent i, written to out[r, 0:4].

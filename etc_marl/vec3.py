@@ -10,7 +10,7 @@ import math
 from numba import njit
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def load(A, i, o, n):
     """A[i, o:o+n] as a 3-tuple (zero-padded for n = 2)."""
     if n == 3:
@@ -18,7 +18,7 @@ def load(A, i, o, n):
     return (A[i, o], A[i, o + 1], 0.0)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def store(A, i, o, n, v):
     """A[i, o:o+n] = v."""
     A[i, o] = v[0]
@@ -27,45 +27,45 @@ def store(A, i, o, n, v):
         A[i, o + 2] = v[2]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def add(a, b):
     return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def sub(a, b):
     return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def scale(c, a):
     return (c * a[0], c * a[1], c * a[2])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def axpy(c, a, b):
     """c·a + b."""
     return (c * a[0] + b[0], c * a[1] + b[1], c * a[2] + b[2])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def norm(a):
     return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def to_array(v, out):
     """Copy a 3-tuple into out[:n] (n = len(out))."""
     for k in range(out.shape[0]):
         out[k] = v[k]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def from_array(x):
     """A 1-D array of length 2 or 3 as a 3-tuple."""
     if x.shape[0] == 3:

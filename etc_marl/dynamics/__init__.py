@@ -22,7 +22,7 @@ def theta_nominal(model: str) -> np.ndarray:
     return MODELS[model].THETA_NOMINAL.copy()
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def mass_mul(model, T, r, o, q, x):
     """M(q) x with M built from θ = T[r, o:o+p] (eq:Prop. Yi)."""
     if model == DI:
@@ -30,7 +30,7 @@ def mass_mul(model, T, r, o, q, x):
     return surface_ship.mass_mul(T, r, o, q, x)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def coriolis_mul(model, T, r, o, q, qd, y):
     """C(q, q̇) y with C built from θ = T[r, o:o+p]."""
     if model == DI:
@@ -38,7 +38,7 @@ def coriolis_mul(model, T, r, o, q, qd, y):
     return surface_ship.coriolis_mul(T, r, o, q, qd, y)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def mass_div(model, T, r, o, q, rhs):
     """M(q)⁻¹ rhs."""
     if model == DI:
@@ -46,7 +46,7 @@ def mass_div(model, T, r, o, q, rhs):
     return surface_ship.mass_div(T, r, o, q, rhs)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def regressor3(model, q, qd, x1, x2, Y):
     """Y[n, p] = Y(q, q̇, x1, x2) (A3) for 3-tuple arguments."""
     if model == DI:
@@ -56,26 +56,26 @@ def regressor3(model, q, qd, x1, x2, Y):
 
 
 # -- array forms, for Python and tests -----------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def mass_apply(model, theta, q, x, out):
     """out = M(q) x for arrays (θ [p], q, x, out [n])."""
     vec3.to_array(mass_mul(model, theta.reshape(1, -1), 0, 0, vec3.from_array(q), vec3.from_array(x)), out)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def coriolis_apply(model, theta, q, qd, y, out):
     """out = C(q, q̇) y for arrays."""
     vec3.to_array(coriolis_mul(model, theta.reshape(1, -1), 0, 0, vec3.from_array(q), vec3.from_array(qd),
                                vec3.from_array(y)), out)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def mass_solve(model, theta, q, rhs, out):
     """out = M(q)⁻¹ rhs for arrays."""
     vec3.to_array(mass_div(model, theta.reshape(1, -1), 0, 0, vec3.from_array(q), vec3.from_array(rhs)), out)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def regressor(model, q, qd, x1, x2, Y):
     """Y[n, p] = Y(q, q̇, x1, x2) for arrays."""
     regressor3(model, vec3.from_array(q), vec3.from_array(qd), vec3.from_array(x1), vec3.from_array(x2), Y)

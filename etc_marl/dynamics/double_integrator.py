@@ -17,25 +17,25 @@ N_PARAMS = 2
 THETA_NOMINAL = np.array([1.0, 0.1])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def mass_mul(T, r, o, q, x):
     """M(q) x."""
     return vec3.scale(T[r, o], x)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def coriolis_mul(T, r, o, q, qd, y):
     """C(q, q̇) y."""
     return vec3.scale(T[r, o + 1] * vec3.norm(qd), y)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def mass_div(T, r, o, q, rhs):
     """M(q)⁻¹ rhs."""
     return vec3.scale(1.0 / T[r, o], rhs)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def regressor(q, qd, x1, x2, Y):
     """Y[n, p] = Y(q, q̇, x1, x2) (eq:Prop. Yi)."""
     nv = vec3.norm(qd)

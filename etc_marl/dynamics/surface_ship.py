@@ -38,19 +38,19 @@ HADAMARD_ENTRY = (
 )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def _body(c, s, x):
     """Jᵀ x."""
     return (c * x[0] + s * x[1], -s * x[0] + c * x[1], x[2])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def _earth(c, s, b):
     """J b."""
     return (c * b[0] - s * b[1], s * b[0] + c * b[1], b[2])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def mass_mul(T, r, o, q, x):
     """M(q) x = J M_b Jᵀ x."""
     c = math.cos(q[2])
@@ -60,7 +60,7 @@ def mass_mul(T, r, o, q, x):
                          T[r, o + 3] * a[1] + T[r, o + 4] * a[2]))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def coriolis_mul(T, r, o, q, qd, y):
     """C(q, q̇) y = J [C_b(v) − ψ̇ M_b S + D_b] Jᵀ y."""
     c = math.cos(q[2])
@@ -83,7 +83,7 @@ def coriolis_mul(T, r, o, q, qd, y):
     return _earth(c, s, (f0, f1, f2))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def mass_div(T, r, o, q, rhs):
     """M(q)⁻¹ rhs = J M_b⁻¹ Jᵀ rhs (M_b block-diagonal: 1×1 surge, 2×2 sway–yaw)."""
     c = math.cos(q[2])
@@ -94,7 +94,7 @@ def mass_div(T, r, o, q, rhs):
     return _earth(c, s, (a[0] / T[r, o], (m33 * a[1] - m23 * a[2]) / det, (-m32 * a[1] + m22 * a[2]) / det))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False, inline="always")
 def regressor(q, qd, x1, x2, Y):
     """Y[3, 16] = Y(q, q̇, x1, x2): column k is J times the body-frame contribution of θ_k."""
     c = math.cos(q[2])
