@@ -30,7 +30,7 @@ can still be decided from the normalised observation exactly. ``"none"`` leaves 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 FIELDS: tuple[tuple[str, int], ...] = (
     ("e", 3), ("e_dot", 3), ("g_bar", 3), ("s_bar", 3), ("v_err", 3), ("eps", 3),
@@ -65,38 +65,51 @@ def check_normalization(value: str) -> str:
 
 
 @njit(cache=True)
-def _fill(X, gbar, sbar, sides, slots, last_bc, qs, qsd, n, p, symlog_on, out):
-    """The compiled body of :func:`local_observations` (one pass, no temporaries)."""
-    B, N = X.shape[0], X.shape[1]
+def _fill_episode(b, X, gbar, sbar, sides, slots, last_bc, qs, qsd, n, p, symlog_on, out):
+    """Episode b's rows of :func:`local_observations` (one pass)."""
+    N = X.shape[1]
     QH = 2 * n + p
     QHD = 3 * n + p
     row = np.zeros(OBS_DIM)
-    for b in range(B):
-        for i in range(N):
-            for k in range(OBS_DIM):
-                row[k] = 0.0
-            for k in range(n):
-                row[k] = X[b, i, QH + k] - X[b, i, k]            # e
-                row[3 + k] = X[b, i, QHD + k] - X[b, i, n + k]   # ė
-                row[6 + k] = gbar[b, i, k]
-                row[9 + k] = sbar[b, i, k]
-                row[12 + k] = X[b, i, n + k] - qsd[b, k]         # q̇_i − q̇_i*
-                row[15 + k] = X[b, i, k] - qs[b, i, k]           # ε_i
-            for k in range(4):
-                row[18 + k] = sides[b, i, k]
-            row[22] = sides[b, i, 1] - sides[b, i, 0]
-            row[23] = sides[b, i, 2] - sides[b, i, 3]
-            row[24] = slots[b] - 1 - last_bc[b, i]  # slots since the last broadcast (0 right after one)
-            for k in range(OBS_DIM):
-                x = row[k]
-                if symlog_on:
-                    x = np.log1p(x) if x >= 0.0 else -np.log1p(-x)
-                v = np.float32(x)
-                # a negative margin too small for float32 would become −0.0, which compares ≥ 0: keep it
-                # negative so that Theorem 1 decided from the observation is exactly the simulator's decision
-                if (k == 22 or k == 23) and x < 0.0 and v == 0.0:
-                    v = np.float32(-1e-45)
-                out[b, i, k] = v
+    for i in range(N):
+        for k in range(OBS_DIM):
+            row[k] = 0.0
+        for k in range(n):
+            row[k] = X[b, i, QH + k] - X[b, i, k]            # e
+            row[3 + k] = X[b, i, QHD + k] - X[b, i, n + k]   # ė
+            row[6 + k] = gbar[b, i, k]
+            row[9 + k] = sbar[b, i, k]
+            row[12 + k] = X[b, i, n + k] - qsd[b, k]         # q̇_i − q̇_i*
+            row[15 + k] = X[b, i, k] - qs[b, i, k]           # ε_i
+        for k in range(4):
+            row[18 + k] = sides[b, i, k]
+        row[22] = sides[b, i, 1] - sides[b, i, 0]
+        row[23] = sides[b, i, 2] - sides[b, i, 3]
+        row[24] = slots[b] - 1 - last_bc[b, i]  # slots since the last broadcast (0 right after one)
+        for k in range(OBS_DIM):
+            x = row[k]
+            if symlog_on:
+                x = np.log1p(x) if x >= 0.0 else -np.log1p(-x)
+            v = np.float32(x)
+            # a negative margin too small for float32 would become −0.0, which compares ≥ 0: keep it
+            # negative so that Theorem 1 decided from the observation is exactly the simulator's decision
+            if (k == 22 or k == 23) and x < 0.0 and v == 0.0:
+                v = np.float32(-1e-45)
+            out[b, i, k] = v
+
+
+@njit(cache=True)
+def _fill(X, gbar, sbar, sides, slots, last_bc, qs, qsd, n, p, symlog_on, out):
+    """The compiled body of :func:`local_observations`; episodes one after the other."""
+    for b in range(X.shape[0]):
+        _fill_episode(b, X, gbar, sbar, sides, slots, last_bc, qs, qsd, n, p, symlog_on, out)
+
+
+@njit(cache=True, parallel=True)
+def _fill_parallel(X, gbar, sbar, sides, slots, last_bc, qs, qsd, n, p, symlog_on, out):
+    """As :func:`_fill`, episodes spread over threads (large batches)."""
+    for b in prange(X.shape[0]):
+        _fill_episode(b, X, gbar, sbar, sides, slots, last_bc, qs, qsd, n, p, symlog_on, out)
 
 
 def local_observations(sim, normalization: str = "symlog", out: np.ndarray | None = None) -> np.ndarray:
@@ -109,8 +122,9 @@ def local_observations(sim, normalization: str = "symlog", out: np.ndarray | Non
     else:
         qs, qsd_full = sim.reference()
         qsd = qsd_full[:, 0]
-    _fill(sim.X, sim.gbar, sim.sbar, sim.sides, sim.slots, sim.last_broadcast, qs, qsd, sim.n, sim.p,
-          normalization == "symlog", out)
+    fill = _fill_parallel if sim.B >= 64 else _fill
+    fill(sim.X, sim.gbar, sim.sbar, sim.sides, sim.slots, sim.last_broadcast, qs, qsd, sim.n, sim.p,
+         normalization == "symlog", out)
     return out
 
 

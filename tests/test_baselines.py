@@ -161,3 +161,22 @@ def test_shipped_policies_load_and_act_without_torch(scenario):
         pol.reset(2, sc)
         eta = pol(np.zeros((2, sc.N, OBS_DIM), np.float32))
         assert eta.shape == (2, sc.N) and np.all((eta >= 0) & (eta <= pol.eta_max))
+
+
+def test_threaded_observation_pass_equals_serial():
+    from etc_marl import BatchSimulator
+    from etc_marl import observation as ob
+
+    sim = BatchSimulator(preset("di-tracking"), 70)
+    sim.reset(seed=5)
+    for _ in range(7):
+        sim.step(sim.trigger())
+    qs, qsd = sim.reference()
+    outs = []
+    for fill in (ob._fill, ob._fill_parallel):
+        out = np.empty((sim.B, sim.N, OBS_DIM), np.float32)
+        fill(sim.X, sim.gbar, sim.sbar, sim.sides, sim.slots, sim.last_broadcast, qs, qsd[:, 0], sim.n, sim.p,
+             True, out)
+        outs.append(out)
+    assert np.array_equal(outs[0], outs[1])
+    assert np.array_equal(ob.local_observations(sim), outs[0])
