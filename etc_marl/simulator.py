@@ -329,8 +329,7 @@ class BatchSimulator:
                 self._refill_perturbations(active)
             dbuf, dstride = self._d, 1
         else:
-            dbuf, dstride = self._zero_dbuf, 0
-            self._d_pos_zero[:] = 0
+            dbuf, dstride = self._zero_dbuf, 0  # all episodes read row 0 of zeros; the cursor stays 0
         W, YS = self._scratch
         dpos = self._d_pos if dstride else self._d_pos_zero
         self._kernel(self.X, self.theta_msg, bc, dbuf, dpos, dstride, self.slots, self.dt, active, self.q1s0,
