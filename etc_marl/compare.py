@@ -266,28 +266,10 @@ def plot_P_t(summaries: list[Summary], scenario: Scenario, path: Path) -> None:
 
 
 def plot_raster(summaries: list[Summary], scenario: Scenario, path: Path) -> None:
-    """Communication events per agent of the first held-out seed, analytic trigger at the scenario's η."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    """Paths, formation at T and communication events per agent of the first held-out seed, analytic
+    trigger at the scenario's η (:func:`etc_marl.plots.plot_episode`)."""
+    from .plots import plot_episode
     from .rollout import rollout
 
-    r = rollout(scenario, "ctc", seed=HELD_OUT_SEED)
-    fig, axes = plt.subplots(2, 1, figsize=(7, 6), gridspec_kw={"height_ratios": [2, 1]})
-    q = r.q[:, 0]
-    for i in range(scenario.N):
-        axes[0].plot(q[:, i, 0], q[:, i, 1], lw=1, color=f"C{i}")
-        axes[0].plot(q[-1, i, 0], q[-1, i, 1], "o", color=f"C{i}")
-    axes[0].set_aspect("equal", adjustable="datalim")
-    axes[0].set_title(f"{scenario.name}: paths under Theorem 1 (η = {scenario.trigger.eta:g}), seed {HELD_OUT_SEED}")
-    for i in range(scenario.N):
-        ts = np.flatnonzero(r.broadcast[:, 0, i]) * scenario.dt
-        axes[1].plot(ts, np.full_like(ts, i + 1), "|", color=f"C{i}", ms=8)
-    axes[1].set_xlabel("t (s)")
-    axes[1].set_ylabel("agent")
-    axes[1].set_xlim(0, scenario.T)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    plot_episode(rollout(scenario, "ctc", seed=HELD_OUT_SEED), path,
+                 title=f"{scenario.name}: Theorem 1 (η = {scenario.trigger.eta:g}), seed {HELD_OUT_SEED}")
