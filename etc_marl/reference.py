@@ -37,40 +37,35 @@ def reference3(mode, t, Q0, b, n):
     return (q0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
 
 
-@njit(cache=True, _nrt=False)
-def reference_eval(mode, t, q1s0, out):
-    """Write q₁*(t), q̇₁*(t), q̈₁*(t) into out[0], out[1], out[2] (out: [3, n]; q1s0 [n])."""
-    n = out.shape[1]
-    pos, vel, acc = reference3(mode, t, q1s0.reshape(1, -1), 0, n)
-    for k in range(n):
-        out[0, k] = pos[k]
-        out[1, k] = vel[k]
-        out[2, k] = acc[k]
+@njit(cache=True)
+def _reference_many(mode, t, Q0, n, out):
+    """out[b] = (q₁*(t_b), q̇₁*(t_b), q̈₁*(t_b)) from :func:`reference3`: t [B], Q0 [B, n], out [B, 3, n]."""
+    for b in range(t.shape[0]):
+        pos, vel, acc = reference3(mode, t[b], Q0, b, n)
+        for k in range(n):
+            out[b, 0, k] = pos[k]
+            out[b, 1, k] = vel[k]
+            out[b, 2, k] = acc[k]
+
+
+def _mode_id(mode: str | None) -> int:
+    return FORMATION_ONLY if mode is None else MODE_ID[mode]
 
 
 def reference_batch(mode: str | None, t: np.ndarray, q1s0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(q₁*(t_b), q̇₁*(t_b)) for per-episode times t [B] and starts q1s0 [B, n] → two arrays [B, n]."""
-    t = np.asarray(t, dtype=np.float64)
-    n = q1s0.shape[1]
-    if mode is None:
-        return q1s0.copy(), np.zeros_like(q1s0)
-    s = np.sin(OMEGA * t)
-    c = np.cos(OMEGA * t)
-    if mode == "velocity":
-        pos = q1s0 + np.stack([10.0 * (1.0 - c), 10.0 * s, 0.2 * t * t], axis=-1)[:, :n]
-        vel = np.stack([4.0 * s, 4.0 * c, 0.4 * t], axis=-1)[:, :n]
-    else:
-        pos = np.stack([4.0 * s, 4.0 * c, 0.4 * t], axis=-1)[:, :n]
-        vel = np.stack([1.6 * c, -1.6 * s, np.full_like(t, 0.4)], axis=-1)[:, :n]
-    return pos, vel
+    """(q₁*(t_b), q̇₁*(t_b)) for per-episode times t [B] and starts q1s0 [B, n] → two arrays [B, n]
+    (the kernel's own formulas, :func:`reference3`)."""
+    t = np.ascontiguousarray(t, dtype=np.float64)
+    q1s0 = np.ascontiguousarray(q1s0, dtype=np.float64)
+    out = np.empty((t.shape[0], 3, q1s0.shape[1]))
+    _reference_many(_mode_id(mode), t, q1s0, q1s0.shape[1], out)
+    return out[:, 0], out[:, 1]
 
 
 def reference_trajectory(mode: str | None, t: np.ndarray, q1s0: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Vectorised q₁*, q̇₁*, q̈₁* at times t [T] for a start q1s0 [n] → three arrays [T, n]."""
+    """q₁*, q̇₁*, q̈₁* at times t [T] for one start q1s0 [n] → three arrays [T, n]."""
     t = np.atleast_1d(np.asarray(t, dtype=np.float64))
-    n = q1s0.shape[0]
-    out = np.empty((t.shape[0], 3, n))
-    mid = FORMATION_ONLY if mode is None else MODE_ID[mode]
-    for k, tk in enumerate(t):
-        reference_eval(mid, tk, q1s0, out[k])
+    Q0 = np.ascontiguousarray(np.broadcast_to(np.asarray(q1s0, dtype=np.float64), (t.shape[0], q1s0.shape[0])))
+    out = np.empty((t.shape[0], 3, q1s0.shape[0]))
+    _reference_many(_mode_id(mode), t, Q0, q1s0.shape[0], out)
     return out[:, 0], out[:, 1], out[:, 2]
