@@ -35,7 +35,7 @@ from .reference import FORMATION_ONLY, MODE_ID, reference_batch
 from .scenario import Scenario, resolve_scenario
 from .triggering import convergence_bound, theta_bounds, trigger_condition
 
-__all__ = ["BatchSimulator", "StepResult"]
+__all__ = ["BatchSimulator", "StepResult", "episode_seeds"]
 
 #: |state| above this ends the episode as diverged.
 DEFAULT_BOUND = 1e6
@@ -54,6 +54,19 @@ class StepResult:
     eps0: np.ndarray  # [B] ‖q₁ − q₁*‖ (0 without a reference)
     messages: np.ndarray  # [B] messages sent in this slot
     diverged: np.ndarray  # [B] bool, episode ended by divergence (at or before this slot)
+
+
+def episode_seeds(seed: int | Sequence[int] | None, k: int) -> list[int]:
+    """The seeds of k episodes: one int gives seed, seed + 1, …; a sequence must hold k ints; None draws
+    fresh entropy."""
+    if seed is None:
+        return np.random.SeedSequence().generate_state(k).tolist()
+    if isinstance(seed, int | np.integer):
+        return [int(seed) + j for j in range(k)]
+    seeds = [int(s) for s in seed]
+    if len(seeds) != k:
+        raise ValueError(f"seed: got {len(seeds)} seeds, expected {k} (one per episode) or one int")
+    return seeds
 
 
 class BatchSimulator:
@@ -221,14 +234,7 @@ class BatchSimulator:
         if idx.size == 0 or idx.min() < 0 or idx.max() >= self.B:
             raise ValueError(f"episodes: got {episodes!r}, expected indices in [0, {self.B})")
         k = idx.size
-        if seed is None:
-            seeds = np.random.SeedSequence().generate_state(k).tolist()
-        elif isinstance(seed, int | np.integer):
-            seeds = [int(seed) + j for j in range(k)]
-        else:
-            seeds = [int(s) for s in seed]
-            if len(seeds) != k:
-                raise ValueError(f"seed: got {len(seeds)} seeds, expected {k} (one per episode) or one int")
+        seeds = episode_seeds(seed, k)
         sc = self.scenario
         q0 = sc.array("initial_positions") if initial_positions is None else np.asarray(initial_positions, float)
         qd0 = (sc.array("initial_velocities") if initial_velocities is None
@@ -349,10 +355,6 @@ class BatchSimulator:
             return self._ctc.copy()  # computed by the kernel at the end of the slot
         shift = np.asarray(eta, dtype=np.float64) - self.scenario.trigger.eta
         return trigger_condition(self.sides, shift) & ~self.diverged[:, None]
-
-    def since_last_broadcast(self) -> np.ndarray:
-        """[B, N] slots since each agent's last broadcast (0 right after one)."""
-        return self.slots[:, None] - 1 - self.last_broadcast
 
     def observe_now(self) -> None:
         """Recompute P, ‖ε₀‖, ḡ, s̄ and the sides at the current time from X (after editing X by hand)."""

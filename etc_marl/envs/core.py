@@ -28,7 +28,7 @@ from ..metrics import r_com
 from ..observation import OBS_DIM, check_normalization, local_observations
 from ..reference import reference_batch
 from ..scenario import Scenario, resolve_scenario
-from ..simulator import DEFAULT_BOUND, BatchSimulator
+from ..simulator import DEFAULT_BOUND, BatchSimulator, episode_seeds
 
 ACTION_MODES = ("broadcast", "eta")
 REWARD_MODES = ("team", "local")
@@ -193,13 +193,9 @@ class FormationBatch:
         return self.observations()
 
     def _reset_randomized(self, seed, episodes) -> None:
-        idx = np.arange(self.B) if episodes is None else np.asarray(episodes)
-        if seed is None:
-            seeds = np.random.SeedSequence().generate_state(idx.size).tolist()
-        elif isinstance(seed, int | np.integer):
-            seeds = [int(seed) + j for j in range(idx.size)]
-        else:
-            seeds = [int(s) for s in seed]
+        # sorted like the simulator's reset, so the drawn Dmax and positions land on the right episodes
+        idx = np.arange(self.B) if episodes is None else np.unique(np.asarray(episodes, dtype=np.int64))
+        seeds = episode_seeds(seed, idx.size)
         sc = self.scenario
         q0 = np.broadcast_to(sc.array("initial_positions"), (idx.size, self.N, sc.n)).copy()
         dmax = np.full(idx.size, sc.perturbation.dmax)
