@@ -102,6 +102,9 @@ def _build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--resume", action="store_true", help="continue from DIR/checkpoint.zip")
     tr.add_argument("--reward-mode", choices=("team", "local"), default="local")
     tr.add_argument("--w-e", type=float, default=1.0, metavar="X", help="shaping weight of ‖e_i‖² (1.0)")
+    tr.add_argument("--w-p", type=float, default=1.0, metavar="X", help="weight w_P of the formation cost (1.0)")
+    tr.add_argument("--p-scale", type=float, default=None, metavar="C",
+                    help="train on the compressed cost C·log(1 + P/C) instead of P (default: P itself)")
     tr.add_argument("--eta-space", choices=("unit", "raw"), default="unit",
                     help="eta mode's action: [-1, 1] mapped onto [0, eta_max] (unit, default) or [0, eta_max] (raw)")
 
@@ -242,7 +245,8 @@ def train_cmd(args: argparse.Namespace) -> int:
     out = args.out or f"runs/{sc.name}-{args.action_mode}-lam{args.lam:g}"
     path = train(sc, action_mode=args.action_mode, lam=args.lam, timesteps=args.timesteps, num_envs=args.num_envs,
                  seed=args.seed, out=out, resume=args.resume, reward_mode=args.reward_mode,
-                 env_kwargs={"w_e": args.w_e, "unit_eta": args.eta_space == "unit"},
+                 env_kwargs={"w_e": args.w_e, "unit_eta": args.eta_space == "unit", "w_P": args.w_p,
+                             "p_scale": args.p_scale},
                  command=" ".join([PROG, *args.argv]))
     print(f"policy written to {path} (sidecar {path.with_suffix('.json')})")
     return 0

@@ -471,6 +471,44 @@ def test_local_rewards_are_shares_of_the_team_reward(name):
     assert spread > 0.0, "local rewards must differ between agents"
 
 
+
+@pytest.mark.parametrize("reward_mode", ["team", "local"])
+def test_compressed_formation_cost_p_scale(reward_mode):
+    """p_scale = c puts c·log(1 + P/c) in place of P (c/N·log(1 + N·P_i/c) per agent in local mode)."""
+    sc = etc_marl.preset("di-tracking").replace(T=0.3)
+    c = 0.05
+    kw = {"w_P": W_P, "w_eps": W_EPS, "lam": LAM, "obs_normalization": "none", "reward_mode": reward_mode}
+    plain, comp = make("broadcast", scenario=sc, **kw), make("broadcast", scenario=sc, p_scale=c, **kw)
+    plain.reset(seed=SEED)
+    comp.reset(seed=SEED)
+    K, off, N, n, dt = sc.array("K"), sc.array("offsets"), sc.N, sc.n, sc.dt
+    rng = np.random.default_rng(8)
+    lowered = 0.0
+    while plain.agents:
+        acts = random_actions(plain, rng, "broadcast")
+        _, r0, _, _, i0 = plain.step(acts)
+        _, r1, _, _, i1 = comp.step(acts)
+        assert i1["agent_0"]["P"] == i0["agent_0"]["P"]  # the physics is untouched
+        q = comp.state().astype(np.float64)[:-1].reshape(N, 4 * n)[:, :n]
+        for i, a in enumerate(comp.possible_agents):
+            if reward_mode == "team":
+                P, cc = i0[a]["P"], c
+            else:
+                dev = (q[i] - q) - (off[i] - off)
+                P, cc = 0.5 * float(K[i] @ np.sum(dev * dev, axis=1)), c / N
+            # the rewards differ by the P term alone: w_P·(P − cc·log(1 + P/cc))·Δt ≥ 0
+            expected = r0[a] + W_P * (P - cc * np.log1p(P / cc)) * dt
+            assert r1[a] == pytest.approx(expected, rel=1e-6, abs=1e-10)
+            lowered = max(lowered, r1[a] - r0[a])
+    assert lowered > 0.0, "the compression must change the reward where P is not small"
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf"), True])
+def test_p_scale_rejects_bad_values(bad):
+    with pytest.raises(ValueError, match=r"p_scale: got .*expected None or a finite number > 0"):
+        make("broadcast", scenario="di-formation", p_scale=bad)
+
+
 PENALTY = 37.0
 
 

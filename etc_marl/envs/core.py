@@ -16,6 +16,13 @@ Shaping (off by default, ``w_e = 0``): ``w_e`` adds −w_e·α_i‖e_i^i‖²·�
 reward) — the harm agent i's stale estimate does to its neighbours' ḡ_j (Σ_j k_ji‖e_i‖²), a term that
 agent i's own decision controls; it helps credit assignment when training, while evaluations judge
 messages and P alone.
+
+Compressed formation cost (off by default, ``p_scale = None``): with ``p_scale = c > 0`` the P term
+becomes c·log(1 + P/c) (and c/N·log(1 + N·P_i/c) per agent in the local reward), equal to P while
+P ≪ c and logarithmic above. The paper's P falls by three to four decades in an episode (24 → 0.008 on
+``di-formation``), so the linear reward is decided by the first few tenths of a second, which messages
+barely change, while P(q, T) and its tail — what evaluations judge — weigh nothing in it; the
+compression gives the late phase its weight back. A training option; evaluations judge P itself.
 """
 
 from __future__ import annotations
@@ -53,13 +60,15 @@ class FormationBatch:
         randomize: domain randomisation per episode, drawn from a generator seeded by the episode's seed:
             ``{"dmax": [lo, hi]}`` (uniform Dmax), ``{"position_noise": σ}`` (Gaussian noise added to the
             scenario's initial positions, heading excluded), or both.
+        p_scale: ``None`` (the paper's P in the reward) or c > 0 for the compressed cost c·log(1 + P/c)
+            (module docstring).
     """
 
     def __init__(self, scenario: Scenario | str | Path = "di-formation", num_envs: int = 1, *,
                  action_mode: str = "broadcast", reward_mode: str = "team", w_P: float = 1.0, w_eps: float = 1.0,
                  lam: float = 0.01, eta_max: float | None = None, obs_normalization: str = "symlog",
                  divergence_penalty: float = 100.0, max_cycles: int | None = None, bound: float = DEFAULT_BOUND,
-                 w_e: float = 0.0, randomize: dict | None = None):
+                 w_e: float = 0.0, randomize: dict | None = None, p_scale: float | None = None):
         sc = resolve_scenario(scenario)
         if action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode: got {action_mode!r}, expected one of {ACTION_MODES}")
@@ -69,6 +78,9 @@ class FormationBatch:
                             ("w_e", w_e)):
             if not np.isfinite(value) or value < 0:
                 raise ValueError(f"{name}: got {value!r}, expected a finite number >= 0")
+        if p_scale is not None and (isinstance(p_scale, bool) or not np.isfinite(p_scale) or p_scale <= 0):
+            raise ValueError(f"p_scale: got {p_scale!r}, expected None or a finite number > 0")
+        self.p_scale = None if p_scale is None else float(p_scale)
         limit = sc.num_slots - 1
         if max_cycles is None:
             max_cycles = limit
@@ -253,12 +265,16 @@ class FormationBatch:
             cost = cost + self.w_e * self.alpha * np.sum(e * e, axis=-1)
         msgs = sim.delivered
         if self.reward_mode == "team":
-            total = self.w_P * sim.P if np.isscalar(cost) else self.w_P * sim.P + cost.sum(axis=1)
+            P = sim.P if self.p_scale is None else self.p_scale * np.log1p(sim.P / self.p_scale)
+            total = self.w_P * P if np.isscalar(cost) else self.w_P * P + cost.sum(axis=1)
             r = -total * sim.dt - self.lam * np.count_nonzero(msgs, axis=1) / self.N
             return np.broadcast_to(r[:, None], (self.B, self.N)).copy()
         g = sim.graph
         dev = (sim.q[:, g.edge_i] - sim.q[:, g.edge_j]) - (sim.offsets[g.edge_i] - sim.offsets[g.edge_j])
         Pi = (g.edge_w * np.sum(dev * dev, axis=-1)) @ self._share
+        if self.p_scale is not None:
+            c = self.p_scale / self.N
+            Pi = c * np.log1p(Pi / c)
         return -(self.w_P * Pi + cost) * sim.dt - self.lam * msgs / self.N
 
     def agent_infos(self, b: int) -> list[dict]:

@@ -50,8 +50,9 @@ reward −``divergence_penalty``) when the state stops being finite or leaves ``
 ### Arguments
 ``parallel_env(scenario="di-formation", action_mode="broadcast", reward_mode="team", w_P=1.0, w_eps=1.0,
 lam=0.01, eta_max=None, obs_normalization="symlog", divergence_penalty=100.0, max_cycles=None,
-render_mode=None, bound=1e6, w_e=0.0, randomize=None)`` — ``w_e`` (reward shaping) and ``randomize``
-(domain randomisation) are described in :mod:`etc_marl.envs.core`; ``scenario`` is a preset name, a
+render_mode=None, bound=1e6, w_e=0.0, randomize=None, p_scale=None)`` — ``w_e`` (reward shaping),
+``randomize`` (domain randomisation) and ``p_scale`` (the compressed formation cost c·log(1 + P/c) for
+training) are described in :mod:`etc_marl.envs.core`; ``scenario`` is a preset name, a
 :class:`etc_marl.Scenario` or a JSON/TOML scenario file.
 
 ### Infos
@@ -86,18 +87,18 @@ class FormationParallelEnv(ParallelEnv, EzPickle):
                  w_P: float = 1.0, w_eps: float = 1.0, lam: float = 0.01, eta_max: float | None = None,
                  obs_normalization: str = "symlog", divergence_penalty: float = 100.0,
                  max_cycles: int | None = None, render_mode: str | None = None, bound: float = 1e6,
-                 w_e: float = 0.0, randomize: dict | None = None):
+                 w_e: float = 0.0, randomize: dict | None = None, p_scale: float | None = None):
         EzPickle.__init__(self, scenario=scenario, action_mode=action_mode, reward_mode=reward_mode, w_P=w_P,
                           w_eps=w_eps, lam=lam, eta_max=eta_max, obs_normalization=obs_normalization,
                           divergence_penalty=divergence_penalty, max_cycles=max_cycles, render_mode=render_mode,
-                          bound=bound, w_e=w_e, randomize=randomize)
+                          bound=bound, w_e=w_e, randomize=randomize, p_scale=p_scale)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode: got {render_mode!r}, expected None or one of "
                              f"{self.metadata['render_modes']}")
         self.core = FormationBatch(scenario, 1, action_mode=action_mode, reward_mode=reward_mode, w_P=w_P,
                                    w_eps=w_eps, lam=lam, eta_max=eta_max, obs_normalization=obs_normalization,
                                    divergence_penalty=divergence_penalty, max_cycles=max_cycles, bound=bound,
-                                   w_e=w_e, randomize=randomize)
+                                   w_e=w_e, randomize=randomize, p_scale=p_scale)
         self.scenario = self.core.scenario
         self.render_mode = render_mode
         self.possible_agents = [f"agent_{i}" for i in range(self.core.N)]
