@@ -6,7 +6,9 @@
     etc-marl compare [--scenario PRESET|FILE] [--policies analytic,periodic,static,random,learned] [--seeds 20]
                      [--out DIR] [--json] [--policy-file FILE.npz ...]
     etc-marl train --scenario PRESET|FILE [--action-mode broadcast|eta] [--lambda X] [--timesteps N]
-                   [--num-envs B] [--seed S] [--out DIR] [--resume]
+                   [--num-envs B] [--seed S] [--out DIR] [--resume] [--p-scale C] [--warm-start SCHEDULE.json]
+    etc-marl search-schedule --scenario PRESET|FILE --messages M --out FILE.json [--reference-period K]
+                   [--horizon T] [--ends T1,T2] [--seeds N]
     etc-marl train-front --scenario PRESET|FILE [--lambdas X,Y,...] [--action-modes broadcast,eta] [--out DIR]
 
 ``compare`` (the main job) runs every policy over its knob on held-out seeds and prints the table (policy,
@@ -105,8 +107,24 @@ def _build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--w-p", type=float, default=1.0, metavar="X", help="weight w_P of the formation cost (1.0)")
     tr.add_argument("--p-scale", type=float, default=None, metavar="C",
                     help="train on the compressed cost C·log(1 + P/C) instead of P (default: P itself)")
+    tr.add_argument("--horizon", type=float, default=None, metavar="T", help="episode length (the scenario's T)")
+    tr.add_argument("--warm-start", metavar="SCHEDULE.json",
+                    help="behaviour-clone this schedule (etc-marl search-schedule) before PPO; broadcast mode")
+    tr.add_argument("--bc-epochs", type=int, default=80, metavar="N", help="behaviour-cloning epochs (80)")
+    tr.add_argument("--learning-rate", type=float, default=None, metavar="X", help="PPO learning rate (3e-4)")
     tr.add_argument("--eta-space", choices=("unit", "raw"), default="unit",
                     help="eta mode's action: [-1, 1] mapped onto [0, eta_max] (unit, default) or [0, eta_max] (raw)")
+
+    ss = sub.add_parser("search-schedule", help="search an open-loop broadcast schedule (a teacher for --warm-start)",
+                        description="Coordinate descent on per-agent broadcast slots against a periodic schedule; "
+                                    "writes FILE as it improves and resumes from it.")
+    ss.add_argument("--scenario", required=True, metavar="PRESET|FILE")
+    ss.add_argument("--messages", type=int, required=True, metavar="M", help="broadcasts per agent after t = 0")
+    ss.add_argument("--out", required=True, metavar="FILE.json")
+    ss.add_argument("--reference-period", type=int, default=20, metavar="K", help="periodic(K) to beat (20)")
+    ss.add_argument("--horizon", type=float, default=None, metavar="T", help="episode length searched (scenario's T)")
+    ss.add_argument("--ends", default=None, metavar="T1,T2", help="times at which P and its tail are scored (horizon)")
+    ss.add_argument("--seeds", type=int, default=16, metavar="N", help="training seeds 500 … 500+N-1 (16)")
 
     tf = sub.add_parser("train-front", help="train one policy per λ (resumable)",
                         description="One PPO policy per λ and action mode, skipping the finished ones.")
@@ -242,13 +260,30 @@ def train_cmd(args: argparse.Namespace) -> int:
     from .training import train
 
     sc = resolve_scenario(args.scenario)
+    if args.horizon is not None:
+        sc = sc.replace(T=args.horizon)
     out = args.out or f"runs/{sc.name}-{args.action_mode}-lam{args.lam:g}"
     path = train(sc, action_mode=args.action_mode, lam=args.lam, timesteps=args.timesteps, num_envs=args.num_envs,
                  seed=args.seed, out=out, resume=args.resume, reward_mode=args.reward_mode,
                  env_kwargs={"w_e": args.w_e, "unit_eta": args.eta_space == "unit", "w_P": args.w_p,
                              "p_scale": args.p_scale},
+                 ppo_kwargs={} if args.learning_rate is None else {"learning_rate": args.learning_rate},
+                 warm_start=args.warm_start, bc_epochs=args.bc_epochs,
                  command=" ".join([PROG, *args.argv]))
     print(f"policy written to {path} (sidecar {path.with_suffix('.json')})")
+    return 0
+
+
+def search_schedule_cmd(args: argparse.Namespace) -> int:
+    from .schedule import search_schedule
+
+    ends = None if args.ends is None else [float(x) for x in _csv(args.ends)]
+    if args.seeds < 1:
+        raise ValueError(f"seeds: got {args.seeds}, expected at least 1")
+    rec = search_schedule(args.scenario, args.messages, args.out, reference_period=args.reference_period,
+                          ends=ends, horizon=args.horizon, seeds=range(500, 500 + args.seeds), progress=True)
+    print(f"schedule written to {args.out}: worst ratio to periodic({args.reference_period}) {rec['score']:.4f} "
+          f"({rec['evaluations']} evaluations)")
     return 0
 
 
@@ -279,7 +314,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         commands = {"simulate": simulate, "reproduce": reproduce, "compare": compare, "train": train_cmd,
-                    "train-front": train_front_cmd}
+                    "train-front": train_front_cmd, "search-schedule": search_schedule_cmd}
         return commands[args.command](args)
     except ValueError as err:  # ScenarioError is a ValueError; so is a bad --policy
         print(f"{PROG}: error: {err}", file=sys.stderr)

@@ -7,6 +7,12 @@ periodic evaluation on held-out seeds (``OUT/eval.csv``), checkpoints written at
 continuing from the checkpoint's step count. At the end the actor is exported to ``OUT/policy.npz`` with
 its sidecar ``OUT/policy.json``, which :class:`etc_marl.baselines.LearnedPolicy` loads without torch.
 
+``warm_start=TEACHER`` (``--warm-start FILE``) first fits the actor to a teacher's broadcast decisions on the
+teacher's own trajectories (behaviour cloning, :func:`behaviour_clone`), then runs PPO from there. The
+teacher may read what the policy cannot — an :class:`etc_marl.schedule.OpenLoopSchedule` reads the clock —
+and the student keeps only what the local observation can express; from a random start PPO in broadcast
+mode collapses to "never" (docs/RESULTS.md).
+
 ``train_front(...)`` (``etc-marl train-front``) trains one policy per λ (and action mode) into
 ``OUT/<mode>_lam<λ>/``, skipping those already exported, so it resumes too.
 """
@@ -102,8 +108,12 @@ def train(scenario: Scenario | str | Path = "di-formation", *, action_mode: str 
           resume: bool = False, reward_mode: str = "team", obs_normalization: str = "symlog",
           eval_every: int | None = None, eval_seeds: int = 10, checkpoint_every: int | None = None,
           progress: bool | None = None, ppo_kwargs: dict | None = None, command: str | None = None,
-          env_kwargs: dict | None = None) -> Path:
-    """Train (or resume) one PPO triggering policy; returns the exported policy's path."""
+          env_kwargs: dict | None = None, warm_start=None, bc_epochs: int = 80) -> Path:
+    """Train (or resume) one PPO triggering policy; returns the exported policy's path.
+
+    ``warm_start``: a teacher policy, or the path of a schedule file (:mod:`etc_marl.schedule`), cloned into
+    the actor before PPO starts (``bc_epochs`` epochs; fresh runs only, a resumed run has its weights).
+    """
     torch, PPO, BaseCallback = _import_rl()
     from .envs.sb3 import SharedPolicyVecEnv
 
@@ -128,6 +138,24 @@ def train(scenario: Scenario | str | Path = "di-formation", *, action_mode: str 
             "num_envs": num_envs, "git_revision": git_revision(), "ppo": kwargs, "env_kwargs": env_kwargs,
             "eta_action": "unit" if venv.unit_eta else "raw",
             "command": command or " ".join(sys.argv)}
+    teacher = None
+    if warm_start is not None:
+        if action_mode != "broadcast":
+            raise ValueError(f"warm_start: needs action_mode 'broadcast', got {action_mode!r}")
+        if isinstance(warm_start, str | Path):
+            from .schedule import OpenLoopSchedule
+
+            meta["warm_start"] = {"teacher": str(warm_start), "bc_epochs": int(bc_epochs)}
+            teacher = OpenLoopSchedule.load(warm_start)
+            if teacher.scenario_searched is not None and teacher.scenario_searched != sc.to_dict():
+                diff = sorted(k for k in set(sc.to_dict()) | set(teacher.scenario_searched)
+                              if sc.to_dict().get(k) != teacher.scenario_searched.get(k))
+                raise ValueError(f"warm_start: the schedule {warm_start} was searched on another scenario "
+                                 f"(fields {diff} differ): train on the scenario it was searched on (with its "
+                                 "horizon: --horizon)")
+        else:
+            meta["warm_start"] = {"teacher": repr(warm_start), "bc_epochs": int(bc_epochs)}
+            teacher = warm_start
     started = time.time()
     prior_wall = 0.0
     if resume and ckpt.exists():
@@ -142,6 +170,11 @@ def train(scenario: Scenario | str | Path = "di-formation", *, action_mode: str 
     else:
         model = PPO("MlpPolicy", venv, seed=seed, verbose=0, device="cpu", tensorboard_log=str(out / "tb"),
                     **kwargs)
+        if teacher is not None:
+            meta["warm_start"]["clone"] = behaviour_clone(model, venv, teacher, epochs=bc_epochs, seed=seed + 1)
+            print(f"behaviour cloning of {meta['warm_start']['teacher']}: {meta['warm_start']['clone']}",
+                  file=sys.stderr)
+            export_policy(model, out / "warm_start", meta)
     done_steps = model.num_timesteps
     show = sys.stderr.isatty() if progress is None else progress
 
@@ -200,6 +233,51 @@ def train(scenario: Scenario | str | Path = "di-formation", *, action_mode: str 
     meta["timesteps"] = int(model.num_timesteps)
     meta["wall_seconds"] = round(time.time() - started + prior_wall, 1)
     return export_policy(model, out / "policy", meta)
+
+
+def behaviour_clone(model, venv, teacher, *, episodes: int = 3, epochs: int = 80, lr: float = 1e-3,
+                    batch_size: int = 4096, seed: int = 0) -> dict:
+    """Fit ``model``'s actor (broadcast mode) to ``teacher``'s decisions by maximum likelihood.
+
+    The teacher drives ``venv`` (a :class:`SharedPolicyVecEnv`, observations ``[B·N, D]`` seen by the
+    teacher as ``[B, N, D]``) for ``episodes`` episodes per sub-episode; every decision is a sample. Returns
+    ``{"samples", "teacher_rate", "agreement", "recall"}`` measured on the samples after the last epoch
+    (recall: the share of the teacher's broadcasts the argmax actor reproduces).
+    """
+    import torch
+
+    if venv.core.action_mode != "broadcast":
+        raise ValueError(f"behaviour_clone: the env's action_mode is {venv.core.action_mode!r}, expected "
+                         "'broadcast' (a teacher's decisions are broadcast decisions)")
+    core = venv.core
+    B, N = core.B, core.N
+    venv.seed(seed)
+    obs = venv.reset()
+    xs, ys = [], []
+    for _ in range(episodes):
+        teacher.reset(B, core.scenario, seed)
+        for _k in range(core.max_cycles):
+            a = np.asarray(teacher(obs.reshape(B, N, -1)), dtype=np.int64).reshape(-1)
+            xs.append(obs.copy())
+            ys.append(a)
+            venv.step_async(a)
+            obs, _, _, _ = venv.step_wait()
+    X = torch.as_tensor(np.concatenate(xs))
+    Y = torch.as_tensor(np.concatenate(ys))
+    gen = torch.Generator().manual_seed(seed)
+    opt = torch.optim.Adam(model.policy.parameters(), lr=lr)
+    for _ in range(epochs):
+        for idx in torch.randperm(len(X), generator=gen).split(batch_size):
+            loss = -model.policy.get_distribution(X[idx]).log_prob(Y[idx]).mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+    with torch.no_grad():
+        pred = torch.cat([model.policy.get_distribution(x).distribution.probs.argmax(-1) for x in X.split(65536)])
+    pos = Y == 1
+    return {"samples": int(len(X)), "teacher_rate": float(Y.float().mean()),
+            "agreement": float((pred == Y).float().mean()),
+            "recall": float((pred[pos] == 1).float().mean()) if bool(pos.any()) else float("nan")}
 
 
 def train_front(scenario: Scenario | str | Path = "di-formation", lams: tuple[float, ...] = (0.001, 0.01, 0.1),

@@ -127,3 +127,42 @@ def test_train_front_skips_finished_policies(tmp_path):
     stamps = [p.stat().st_mtime_ns for p in paths]
     again = train_front(SC, lams=(0.01, 0.1), out=tmp_path, timesteps=800, num_envs=2, progress=False)
     assert again == paths and [p.stat().st_mtime_ns for p in again] == stamps
+
+
+def test_behaviour_clone_reproduces_a_teacher(tmp_path):
+    """Cloning periodic(4) (a rule on the observation's "since" field) gives an actor that agrees with it on
+    fresh episodes, and the exported numpy policy then sends what the teacher sends."""
+    from etc_marl.baselines.simple import Periodic
+    from etc_marl.envs.sb3 import SharedPolicyVecEnv
+    from etc_marl.evaluation import evaluate
+    from etc_marl.training import DEFAULTS, behaviour_clone, export_policy
+
+    torch.set_num_threads(1)
+    venv = SharedPolicyVecEnv(SC, num_envs=8)
+    model = PPO("MlpPolicy", venv, seed=0, device="cpu", **{**DEFAULTS, "batch_size": 256})
+    stats = behaviour_clone(model, venv, Periodic(4), episodes=2, epochs=200, batch_size=256, seed=3)
+    assert stats["samples"] == 2 * 8 * SC.N * (SC.num_slots - 1)
+    assert stats["teacher_rate"] == pytest.approx(0.25, abs=0.02)
+    assert stats["agreement"] > 0.98 and stats["recall"] > 0.95
+    meta = {"action_mode": "broadcast", "obs_normalization": "symlog", "lam": 0.01, "eta_max": 50.0,
+            "scenario": SC.to_dict(), "seed": 0}
+    pol = LearnedPolicy(export_policy(model, tmp_path / "bc", meta))
+    a, b = evaluate(pol, SC, [11, 12]), evaluate(Periodic(4), SC, [11, 12])
+    assert abs(a.mean["messages"] - b.mean["messages"]) <= 0.05 * b.mean["messages"]
+
+
+def test_train_with_a_schedule_warm_start(tmp_path):
+    from etc_marl.schedule import search_schedule
+
+    sched = tmp_path / "s.json"
+    search_schedule(SC, 2, sched, reference_period=10, seeds=[0], deltas=(8,))
+    path = train(SC, timesteps=1000, num_envs=4, out=tmp_path / "run", progress=False, warm_start=sched,
+                 bc_epochs=5)
+    meta = json.loads(path.with_suffix(".json").read_text())
+    assert meta["warm_start"]["teacher"] == str(sched)
+    assert set(meta["warm_start"]["clone"]) == {"samples", "teacher_rate", "agreement", "recall"}
+    assert (tmp_path / "run" / "warm_start.npz").exists()
+    with pytest.raises(ValueError, match=r"searched on another scenario \(fields \['T'\] differ\)"):
+        train(SC.replace(T=0.5), timesteps=1000, num_envs=4, out=tmp_path / "run2", warm_start=sched)
+    with pytest.raises(ValueError, match="warm_start: needs action_mode 'broadcast'"):
+        train(SC, action_mode="eta", timesteps=1000, num_envs=4, out=tmp_path / "run3", warm_start=sched)

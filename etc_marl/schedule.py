@@ -1,0 +1,204 @@
+"""Open-loop broadcast schedules, and a search for good ones: teachers for imitation, not local-view policies.
+
+A schedule fixes, for each agent, the slots it broadcasts in (t = 0 is always one: it belongs to reset).
+It reads the clock, which no local-view policy can, so it is not a baseline of the comparison; it is the
+answer to "how much can *timing alone* buy on this scenario", and the teacher that
+:func:`etc_marl.training.behaviour_clone` turns into a policy over the local observation.
+
+:func:`search_schedule` finds one by coordinate descent: every broadcast of every agent is moved by ±δ
+slots (δ = 16, 8, 4, 2, 1) while the worst ratio to a periodic schedule's formation energy improves. The
+ratios are taken at each horizon in ``ends`` — P(q, t_e) and the mean of P over [0.75 t_e, t_e] — so a
+schedule cannot buy a low P(q, T) by leaving the formation unconverged just after T: on ``di-formation``
+a schedule optimised for T = 2 s alone stops broadcasting in the last quarter, reaches a low P(q, T), and
+leaves P(q, 3 s) seven times above a periodic schedule's (docs/RESULTS.md).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from .baselines.base import BasePolicy
+from .baselines.simple import Periodic
+from .scenario import Scenario, resolve_scenario
+
+DELTAS = (16, 8, 4, 2, 1)
+
+
+class OpenLoopSchedule(BasePolicy):
+    """Broadcast in the slots ``slots[i]`` (agent i, slot indices k ≥ 1; slot k is time kΔt).
+
+    Counts its calls since ``reset``: call k decides slot k (the first decision is for t = Δt).
+    """
+
+    name = "schedule"
+
+    def __init__(self, slots: Sequence[Sequence[int]], normalization: str = "symlog"):
+        super().__init__(normalization)
+        if len(slots) == 0:
+            raise ValueError("slots: got an empty list, expected one list of slots per agent")
+        clean = []
+        for i, sl in enumerate(slots):
+            sl = [int(k) for k in sl]
+            if any(k < 1 for k in sl):
+                raise ValueError(f"slots[{i}]: got {sl}, expected slot indices >= 1 (slot 0 belongs to reset)")
+            clean.append(sorted(set(sl)))
+        self.slots = clean
+        self.N = len(clean)
+        self._k = 0
+        self._table = np.zeros((self.N, 1), dtype=np.bool_)
+        self.scenario_searched: dict | None = None
+
+    def reset(self, num_episodes: int, scenario: Scenario, seed: int | None = None) -> None:
+        super().reset(num_episodes, scenario, seed)
+        if scenario.N != self.N:
+            raise ValueError(f"schedule: has {self.N} agents, the scenario {scenario.name!r} has {scenario.N}")
+        S = scenario.num_slots
+        late = [(i, k) for i, sl in enumerate(self.slots) for k in sl if k >= S]
+        if late:
+            raise ValueError(f"schedule: agent {late[0][0]} broadcasts in slot {late[0][1]}, expected slots < "
+                             f"T/dt = {S}")
+        self._table = np.zeros((self.N, S), dtype=np.bool_)
+        for i, sl in enumerate(self.slots):
+            self._table[i, sl] = True
+        self._k = 0
+
+    @property
+    def messages(self) -> int:
+        """Broadcasts per episode, the t = 0 ones included."""
+        return self.N + sum(len(sl) for sl in self.slots)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        self._k += 1
+        if self._k >= self._table.shape[1]:
+            raise ValueError(f"schedule: decision {self._k} asked for, the episode has {self._table.shape[1] - 1}; "
+                             "call reset() first")
+        return np.broadcast_to(self._table[:, self._k], obs.shape[:-1]).copy()
+
+    @classmethod
+    def load(cls, path: str | Path) -> OpenLoopSchedule:
+        """From a file written by :func:`search_schedule` (its ``"schedule"`` entry); ``.scenario`` is the
+        scenario it was searched on (a dict, or None when the file does not say)."""
+        try:
+            data = json.loads(Path(path).read_text())
+        except json.JSONDecodeError as err:
+            raise ValueError(f"schedule file {path}: not valid JSON ({err})") from None
+        if not isinstance(data, dict) or "schedule" not in data:
+            raise ValueError(f"schedule file {path}: no 'schedule' entry, expected a file written by search_schedule")
+        out = cls(data["schedule"])
+        out.scenario_searched = data.get("config", {}).get("scenario")
+        return out
+
+
+def _windows(P_mean: np.ndarray, ends_slots: Sequence[int]) -> np.ndarray:
+    """[P(t_e), mean P over the last quarter of [0, t_e]] for each end slot, from P at the slot ends [S]."""
+    out = []
+    for k in ends_slots:
+        q = max(1, k // 4)
+        out += [P_mean[k - 1], P_mean[k - q:k].mean()]
+    return np.array(out)
+
+
+def search_schedule(scenario: Scenario | str | Path, messages: int, out: str | Path, *,
+                    reference_period: int = 20, ends: Sequence[float] | None = None, horizon: float | None = None,
+                    seeds: Sequence[int] = tuple(range(500, 516)), deltas: Sequence[int] = DELTAS,
+                    resume: bool = True, max_evaluations: int | None = None, progress: bool = False) -> dict:
+    """Coordinate descent on a per-agent schedule of ``messages`` broadcasts after t = 0 (module docstring).
+
+    Runs over ``horizon`` (default: the scenario's T) and scores against ``Periodic(reference_period)`` on
+    the same seeds at each time of ``ends`` (default: T). Writes ``out`` (JSON) after every improvement and
+    resumes from it (``resume``), so an interrupted search loses at most one evaluation. Returns the saved
+    record: ``schedule``, ``score`` (the worst ratio, < 1 where the schedule beats the reference
+    everywhere), ``values`` and ``reference`` (the windows' P: [P(t_e), tail mean] per end), the uniform
+    ``initial_schedule`` and its ``initial_score``, ``evaluations``, ``finished``, and ``config`` (the
+    scenario searched, with its horizon, and the other arguments).
+    ``max_evaluations`` stops early (the record then has ``finished = False``).
+    """
+    from .evaluation import evaluate
+
+    sc = resolve_scenario(scenario)
+    if horizon is not None:
+        sc = sc.replace(T=float(horizon))
+    S, N = sc.num_slots, sc.N
+    if isinstance(messages, bool) or not isinstance(messages, int | np.integer) or not 1 <= messages <= S - 2:
+        raise ValueError(f"messages: got {messages!r}, expected an integer in [1, T/dt - 2 = {S - 2}]")
+    ends = [sc.T] if ends is None else [float(e) for e in ends]
+    ends_slots = [int(round(e / sc.dt)) for e in ends]
+    for e, k in zip(ends, ends_slots, strict=True):
+        if not 4 <= k <= S:
+            raise ValueError(f"ends: got {e!r}, expected times in [4·dt, horizon = {sc.T}]")
+    seeds = [int(s) for s in seeds]
+    out = Path(out)
+    ref = _windows(evaluate(Periodic(reference_period), sc, seeds).P_mean, ends_slots)
+    config = {"scenario": sc.to_dict(), "messages": int(messages), "reference_period": int(reference_period),
+              "ends": ends, "seeds": seeds}
+
+    def score(slots: list[list[int]]) -> tuple[float, np.ndarray]:
+        v = _windows(evaluate(OpenLoopSchedule(slots), sc, seeds).P_mean, ends_slots)
+        return float(np.max(v / ref)), v
+
+    state = None
+    if resume and out.exists():
+        state = json.loads(out.read_text())
+        if state.get("config") != config:
+            raise ValueError(f"resume {out}: it was searched with another configuration; pass the same "
+                             "arguments or another output file")
+    if state is None:
+        init = sorted({int(round(x)) for x in np.linspace((S - 1) / (messages + 1), (S - 1) * messages / (messages + 1),
+                                                          messages)})
+        best = [list(init) for _ in range(N)]
+        s, v = score(best)
+        state = {"config": config, "schedule": best, "score": s, "values": v.tolist(), "reference": ref.tolist(),
+                 "initial_schedule": best, "initial_score": s,
+                 "delta_index": 0, "evaluations": 1, "finished": False, "wall_seconds": 0.0}
+        _save(out, state)
+    started = time.time() - state["wall_seconds"]
+    best, bs = state["schedule"], state["score"]
+    evals = state["evaluations"]
+    while state["delta_index"] < len(deltas) and not state["finished"]:
+        delta = deltas[state["delta_index"]]
+        improved = True
+        while improved:
+            improved = False
+            for a in range(N):
+                for i in range(len(best[a])):
+                    for d in (-delta, delta):
+                        cand = [list(x) for x in best]
+                        cand[a][i] += d
+                        if not 1 <= cand[a][i] <= S - 1 or len(set(cand[a])) < len(cand[a]):
+                            continue
+                        cand[a].sort()
+                        if max_evaluations is not None and evals >= max_evaluations:
+                            state["wall_seconds"] = time.time() - started
+                            _save(out, state)
+                            return state
+                        s, v = score(cand)
+                        evals += 1
+                        state["evaluations"] = evals
+                        if s < bs:
+                            best, bs, improved = cand, s, True
+                            state.update(schedule=best, score=s, values=v.tolist(),
+                                         wall_seconds=time.time() - started)
+                            _save(out, state)
+            if progress:
+                print(f"δ = {delta}: score {bs:.4f} after {evals} evaluations, {time.time() - started:.0f} s",
+                      flush=True)
+        state["delta_index"] += 1
+        state["wall_seconds"] = time.time() - started
+        _save(out, state)
+    state["finished"] = True
+    state["wall_seconds"] = time.time() - started
+    _save(out, state)
+    return state
+
+
+def _save(path: Path, state: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(state, indent=1))
+    os.replace(tmp, path)

@@ -1,0 +1,111 @@
+"""Open-loop schedules (the teachers of behaviour cloning) and their coordinate-descent search."""
+
+import json
+
+import numpy as np
+import pytest
+
+from etc_marl import preset
+from etc_marl.baselines.simple import Periodic
+from etc_marl.envs.core import FormationBatch
+from etc_marl.evaluation import evaluate
+from etc_marl.schedule import OpenLoopSchedule, _windows, search_schedule
+
+SC = preset("di-formation").replace(T=0.4)  # 40 slots
+
+
+def test_schedule_broadcasts_exactly_in_its_slots():
+    slots = [[1, 5], [2], [], [39], [3, 4, 10], [7]]
+    pol = OpenLoopSchedule(slots)
+    core = FormationBatch(SC, 2)
+    pol.reset(2, SC, 0)
+    obs = core.reset([0, 1])
+    sent = np.zeros((SC.num_slots, SC.N), dtype=bool)
+    for k in range(1, SC.num_slots):
+        obs, *_ = core.step(core.check_actions(pol(obs)))
+        sent[k] = core.sim.delivered[0]
+        assert np.array_equal(core.sim.delivered[0], core.sim.delivered[1])
+    for i, sl in enumerate(slots):
+        assert np.flatnonzero(sent[:, i]).tolist() == sl
+    assert core.sim.messages[0].sum() == pol.messages == SC.N + 8
+
+
+def test_schedule_equal_to_periodic_gives_periodic_metrics():
+    period = 7
+    pol = OpenLoopSchedule([list(range(period, SC.num_slots, period))] * SC.N)
+    a, b = evaluate(pol, SC, [3, 4]), evaluate(Periodic(period), SC, [3, 4])
+    assert a.mean["messages"] == b.mean["messages"]
+    assert a.mean["P_T"] == b.mean["P_T"] and a.mean["P_tail"] == b.mean["P_tail"]
+
+
+def test_schedule_rejects_bad_slots_and_scenarios():
+    with pytest.raises(ValueError, match=r"slots\[1\]: got \[0\], expected slot indices >= 1"):
+        OpenLoopSchedule([[1], [0]])
+    with pytest.raises(ValueError, match="has 2 agents, the scenario 'di-formation' has 6"):
+        OpenLoopSchedule([[1], [2]]).reset(1, SC)
+    with pytest.raises(ValueError, match="agent 3 broadcasts in slot 40, expected slots < T/dt = 40"):
+        OpenLoopSchedule([[1], [2], [3], [40], [5], [6]]).reset(1, SC)
+    pol = OpenLoopSchedule([[1]] * 6)
+    pol.reset(1, SC)
+    obs = np.zeros((1, 6, 25), np.float32)
+    for _ in range(SC.num_slots - 1):
+        pol(obs)
+    with pytest.raises(ValueError, match="call reset"):
+        pol(obs)
+
+
+def test_load_rejects_files_without_a_schedule(tmp_path):
+    f = tmp_path / "x.json"
+    f.write_text(json.dumps({"score": 1.0}))
+    with pytest.raises(ValueError, match="no 'schedule' entry"):
+        OpenLoopSchedule.load(f)
+    f.write_text("{not json")
+    with pytest.raises(ValueError, match="not valid JSON"):
+        OpenLoopSchedule.load(f)
+
+
+KW = {"messages": 2, "reference_period": 10, "seeds": [0, 1], "deltas": (8, 2, 1)}
+
+
+@pytest.fixture(scope="module")
+def searched(tmp_path_factory):
+    out = tmp_path_factory.mktemp("search") / "s.json"
+    return out, search_schedule(SC, out=out, **KW)
+
+
+def test_search_improves_and_records_what_it_measured(searched):
+    out, rec = searched
+    assert rec["finished"] and json.loads(out.read_text()) == rec
+    assert rec["score"] <= rec["initial_score"]
+    assert rec["schedule"] != rec["initial_schedule"], "the search should move at least one broadcast"
+    # the recorded values and the reference are what an independent evaluation measures
+    pol = OpenLoopSchedule.load(out)
+    assert pol.scenario_searched == SC.to_dict()
+    v = _windows(evaluate(pol, SC, [0, 1]).P_mean, [SC.num_slots])
+    ref = _windows(evaluate(Periodic(10), SC, [0, 1]).P_mean, [SC.num_slots])
+    assert np.allclose(v, rec["values"], rtol=1e-12) and np.allclose(ref, rec["reference"], rtol=1e-12)
+    assert rec["score"] == pytest.approx(float(np.max(v / ref)), rel=1e-12)
+    assert all(len(sl) == 2 for sl in rec["schedule"])
+
+
+def test_interrupted_search_resumes_to_the_same_result(searched, tmp_path):
+    _, full = searched
+    out = tmp_path / "s.json"
+    part = search_schedule(SC, out=out, max_evaluations=15, **KW)
+    assert not part["finished"] and part["evaluations"] == 15
+    rest = search_schedule(SC, out=out, **KW)
+    assert rest["finished"]
+    assert rest["schedule"] == full["schedule"] and rest["score"] == full["score"]
+
+
+def test_resume_refuses_another_configuration(searched, tmp_path):
+    out, _ = searched
+    with pytest.raises(ValueError, match="another configuration"):
+        search_schedule(SC, out=out, **{**KW, "reference_period": 5})
+
+
+@pytest.mark.parametrize("kw, match", [({"messages": 0}, "messages: got 0"),
+                                       ({"messages": 2, "ends": [10.0]}, "ends: got 10.0")])
+def test_search_rejects_bad_arguments(kw, match, tmp_path):
+    with pytest.raises(ValueError, match=match):
+        search_schedule(SC, out=tmp_path / "s.json", **kw)
