@@ -54,6 +54,7 @@ class Summary:
     diverged: int
     records: list[EpisodeRecord] = field(default_factory=list)
     P_mean: np.ndarray | None = None  # [S] mean P(q,t) over the episodes, at the slot ends
+    eps0_mean: np.ndarray | None = None  # [S] mean ‖ε₀(t)‖ over the episodes, at the slot ends
 
     def row(self) -> dict:
         """A flat record: policy, knob, the means (``r_com``, ``P_T`` …) and their ``*_ci95``."""
@@ -84,11 +85,14 @@ def evaluate(policy: Policy, scenario: Scenario | str | Path, seeds: Sequence[in
     S = sc.num_slots
     P = np.empty((S, len(seeds)))
     P[0] = sim.P
+    E = np.empty((S, len(seeds)))
+    E[0] = sim.eps0
     ret = np.zeros(len(seeds))  # the return of the env's steps (reset gives no reward)
     for k in range(1, S):
         decisions = core.check_actions(policy(obs))
         obs, rew, term, trunc = core.step(decisions)
         P[k] = sim.P
+        E[k] = sim.eps0
         ret += rew[:, 0]
     msgs = sim.messages.sum(axis=1)
     records = [
@@ -100,6 +104,7 @@ def evaluate(policy: Policy, scenario: Scenario | str | Path, seeds: Sequence[in
     ]
     out = summarize(records, getattr(policy, "name", type(policy).__name__), policy.knob, sc.name)
     out.P_mean = P.mean(axis=1)
+    out.eps0_mean = E.mean(axis=1)
     return out
 
 

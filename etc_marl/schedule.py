@@ -95,12 +95,15 @@ class OpenLoopSchedule(BasePolicy):
         return out
 
 
-def _windows(P_mean: np.ndarray, ends_slots: Sequence[int]) -> np.ndarray:
-    """[P(t_e), mean P over the last quarter of [0, t_e]] for each end slot, from P at the slot ends [S]."""
+def _windows(P_mean: np.ndarray, ends_slots: Sequence[int], eps0_mean: np.ndarray | None = None) -> np.ndarray:
+    """[P(t_e), mean P over the last quarter of [0, t_e](, ‖ε₀(t_e)‖)] for each end slot, from the means at
+    the slot ends [S] (ε₀ when given: scenarios with a reference)."""
     out = []
     for k in ends_slots:
         q = max(1, k // 4)
         out += [P_mean[k - 1], P_mean[k - q:k].mean()]
+        if eps0_mean is not None:
+            out.append(eps0_mean[k - 1])
     return np.array(out)
 
 
@@ -111,7 +114,8 @@ def search_schedule(scenario: Scenario | str | Path, messages: int, out: str | P
     """Coordinate descent on a per-agent schedule of ``messages`` broadcasts after t = 0 (module docstring).
 
     Runs over ``horizon`` (default: the scenario's T) and scores against ``Periodic(reference_period)`` on
-    the same seeds at each time of ``ends`` (default: T). Writes ``out`` (JSON) after every improvement and
+    the same seeds at each time of ``ends`` (default: T), on P(q, t_e), the mean of P over [0.75 t_e, t_e] and,
+    for a scenario with a reference, ‖ε₀(t_e)‖. Writes ``out`` (JSON) after every improvement and
     resumes from it (``resume``), so an interrupted search loses at most one evaluation. Returns the saved
     record: ``schedule``, ``score`` (the worst ratio, < 1 where the schedule beats the reference
     everywhere), ``values`` and ``reference`` (the windows' P: [P(t_e), tail mean] per end), the uniform
@@ -134,12 +138,17 @@ def search_schedule(scenario: Scenario | str | Path, messages: int, out: str | P
             raise ValueError(f"ends: got {e!r}, expected times in [4·dt, horizon = {sc.T}]")
     seeds = [int(s) for s in seeds]
     out = Path(out)
-    ref = _windows(evaluate(Periodic(reference_period), sc, seeds).P_mean, ends_slots)
+    tracking = sc.reference is not None
+
+    def windows(summary) -> np.ndarray:
+        return _windows(summary.P_mean, ends_slots, summary.eps0_mean if tracking else None)
+
+    ref = windows(evaluate(Periodic(reference_period), sc, seeds))
     config = {"scenario": sc.to_dict(), "messages": int(messages), "reference_period": int(reference_period),
               "ends": ends, "seeds": seeds}
 
     def score(slots: list[list[int]]) -> tuple[float, np.ndarray]:
-        v = _windows(evaluate(OpenLoopSchedule(slots), sc, seeds).P_mean, ends_slots)
+        v = windows(evaluate(OpenLoopSchedule(slots), sc, seeds))
         return float(np.max(v / ref)), v
 
     state = None

@@ -109,3 +109,12 @@ def test_resume_refuses_another_configuration(searched, tmp_path):
 def test_search_rejects_bad_arguments(kw, match, tmp_path):
     with pytest.raises(ValueError, match=match):
         search_schedule(SC, out=tmp_path / "s.json", **kw)
+
+
+def test_search_scores_the_tracking_error_when_there_is_a_reference(tmp_path):
+    sc = preset("di-tracking").replace(T=0.4)
+    rec = search_schedule(sc, 2, tmp_path / "t.json", reference_period=10, seeds=[0], deltas=(8,), ends=[0.3, 0.4])
+    assert len(rec["values"]) == len(rec["reference"]) == 6  # P(t_e), its tail, ‖ε₀(t_e)‖ at two ends
+    ref = evaluate(Periodic(10), sc, [0])
+    assert rec["reference"][2] == pytest.approx(ref.eps0_mean[29]) and rec["reference"][5] == pytest.approx(
+        ref.mean["eps0_T"])
