@@ -118,9 +118,10 @@ def search_schedule(scenario: Scenario | str | Path, messages: int, out: str | P
     for a scenario with a reference, ‖ε₀(t_e)‖. Writes ``out`` (JSON) after every improvement and
     resumes from it (``resume``), so an interrupted search loses at most one evaluation. Returns the saved
     record: ``schedule``, ``score`` (the worst ratio, < 1 where the schedule beats the reference
-    everywhere), ``values`` and ``reference`` (the windows' P: [P(t_e), tail mean] per end), the uniform
-    ``initial_schedule`` and its ``initial_score``, ``evaluations``, ``finished``, and ``config`` (the
-    scenario searched, with its horizon, and the other arguments).
+    everywhere), ``objective`` (what the descent minimises, :func:`objective`), ``values`` and
+    ``reference`` (per end: P(t_e), its tail mean and ‖ε₀(t_e)‖ with a reference), the uniform
+    ``initial_schedule`` with its ``initial_score`` and ``initial_objective``, ``evaluations``,
+    ``finished``, and ``config`` (the scenario searched, with its horizon, and the other arguments).
     ``max_evaluations`` stops early (the record then has ``finished = False``).
     """
     from .evaluation import evaluate
@@ -149,7 +150,7 @@ def search_schedule(scenario: Scenario | str | Path, messages: int, out: str | P
 
     def score(slots: list[list[int]]) -> tuple[float, np.ndarray]:
         v = windows(evaluate(OpenLoopSchedule(slots), sc, seeds))
-        return float(np.max(v / ref)), v
+        return objective(v / ref), v
 
     state = None
     if resume and out.exists():
@@ -162,12 +163,13 @@ def search_schedule(scenario: Scenario | str | Path, messages: int, out: str | P
                                                           messages)})
         best = [list(init) for _ in range(N)]
         s, v = score(best)
-        state = {"config": config, "schedule": best, "score": s, "values": v.tolist(), "reference": ref.tolist(),
-                 "initial_schedule": best, "initial_score": s,
+        state = {"config": config, "schedule": best, "objective": s, "score": float(np.max(v / ref)),
+                 "values": v.tolist(), "reference": ref.tolist(), "initial_schedule": best,
+                 "initial_objective": s, "initial_score": float(np.max(v / ref)),
                  "delta_index": 0, "evaluations": 1, "finished": False, "wall_seconds": 0.0}
         _save(out, state)
     started = time.time() - state["wall_seconds"]
-    best, bs = state["schedule"], state["score"]
+    best, bs = state["schedule"], state["objective"]
     evals = state["evaluations"]
     while state["delta_index"] < len(deltas) and not state["finished"]:
         delta = deltas[state["delta_index"]]
@@ -191,12 +193,13 @@ def search_schedule(scenario: Scenario | str | Path, messages: int, out: str | P
                         state["evaluations"] = evals
                         if s < bs:
                             best, bs, improved = cand, s, True
-                            state.update(schedule=best, score=s, values=v.tolist(),
+                            state.update(schedule=best, objective=s, score=float(np.max(v / ref)),
+                                         values=v.tolist(),
                                          wall_seconds=time.time() - started)
                             _save(out, state)
             if progress:
-                print(f"δ = {delta}: score {bs:.4f} after {evals} evaluations, {time.time() - started:.0f} s",
-                      flush=True)
+                print(f"δ = {delta}: worst ratio {state['score']:.4f} after {evals} evaluations, "
+                      f"{time.time() - started:.0f} s", flush=True)
         state["delta_index"] += 1
         state["wall_seconds"] = time.time() - started
         _save(out, state)
@@ -204,6 +207,12 @@ def search_schedule(scenario: Scenario | str | Path, messages: int, out: str | P
     state["wall_seconds"] = time.time() - started
     _save(out, state)
     return state
+
+
+def objective(ratios: np.ndarray) -> float:
+    """What the descent minimises: the worst ratio, plus 0.05 × their mean, which breaks the ties of the worst
+    one (a move that helps the other windows without hurting the worst is taken)."""
+    return float(np.max(ratios) + 0.05 * np.mean(ratios))
 
 
 def _save(path: Path, state: dict) -> None:

@@ -76,7 +76,7 @@ def searched(tmp_path_factory):
 def test_search_improves_and_records_what_it_measured(searched):
     out, rec = searched
     assert rec["finished"] and json.loads(out.read_text()) == rec
-    assert rec["score"] <= rec["initial_score"]
+    assert rec["objective"] <= rec["initial_objective"]
     assert rec["schedule"] != rec["initial_schedule"], "the search should move at least one broadcast"
     # the recorded values and the reference are what an independent evaluation measures
     pol = OpenLoopSchedule.load(out)
@@ -85,6 +85,7 @@ def test_search_improves_and_records_what_it_measured(searched):
     ref = _windows(evaluate(Periodic(10), SC, [0, 1]).P_mean, [SC.num_slots])
     assert np.allclose(v, rec["values"], rtol=1e-12) and np.allclose(ref, rec["reference"], rtol=1e-12)
     assert rec["score"] == pytest.approx(float(np.max(v / ref)), rel=1e-12)
+    assert rec["objective"] == pytest.approx(float(np.max(v / ref) + 0.05 * np.mean(v / ref)), rel=1e-12)
     assert all(len(sl) == 2 for sl in rec["schedule"])
 
 
