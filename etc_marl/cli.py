@@ -125,6 +125,7 @@ def _build_parser() -> argparse.ArgumentParser:
     ss.add_argument("--horizon", type=float, default=None, metavar="T", help="episode length searched (scenario's T)")
     ss.add_argument("--ends", default=None, metavar="T1,T2", help="times at which P and its tail are scored (horizon)")
     ss.add_argument("--seeds", type=int, default=16, metavar="N", help="training seeds 500 … 500+N-1 (16)")
+    ss.add_argument("--init", metavar="FILE.json", help="start from this schedule file's schedule (default uniform)")
 
     tf = sub.add_parser("train-front", help="train one policy per λ (resumable)",
                         description="One PPO policy per λ and action mode, skipping the finished ones.")
@@ -275,13 +276,15 @@ def train_cmd(args: argparse.Namespace) -> int:
 
 
 def search_schedule_cmd(args: argparse.Namespace) -> int:
-    from .schedule import search_schedule
+    from .schedule import OpenLoopSchedule, search_schedule
 
     ends = None if args.ends is None else [float(x) for x in _csv(args.ends)]
     if args.seeds < 1:
         raise ValueError(f"seeds: got {args.seeds}, expected at least 1")
+    init = None if args.init is None else OpenLoopSchedule.load(args.init).slots
     rec = search_schedule(args.scenario, args.messages, args.out, reference_period=args.reference_period,
-                          ends=ends, horizon=args.horizon, seeds=range(500, 500 + args.seeds), progress=True)
+                          ends=ends, horizon=args.horizon, seeds=range(500, 500 + args.seeds), progress=True,
+                          init=init)
     print(f"schedule written to {args.out}: worst ratio to periodic({args.reference_period}) {rec['score']:.4f} "
           f"({rec['evaluations']} evaluations)")
     return 0

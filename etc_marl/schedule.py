@@ -110,7 +110,8 @@ def _windows(P_mean: np.ndarray, ends_slots: Sequence[int], eps0_mean: np.ndarra
 def search_schedule(scenario: Scenario | str | Path, messages: int, out: str | Path, *,
                     reference_period: int = 20, ends: Sequence[float] | None = None, horizon: float | None = None,
                     seeds: Sequence[int] = tuple(range(500, 516)), deltas: Sequence[int] = DELTAS,
-                    resume: bool = True, max_evaluations: int | None = None, progress: bool = False) -> dict:
+                    resume: bool = True, max_evaluations: int | None = None, progress: bool = False,
+                    init: Sequence[Sequence[int]] | None = None) -> dict:
     """Coordinate descent on a per-agent schedule of ``messages`` broadcasts after t = 0 (module docstring).
 
     Runs over ``horizon`` (default: the scenario's T) and scores against ``Periodic(reference_period)`` on
@@ -122,7 +123,8 @@ def search_schedule(scenario: Scenario | str | Path, messages: int, out: str | P
     ``reference`` (per end: P(t_e), its tail mean and ‖ε₀(t_e)‖ with a reference), the uniform
     ``initial_schedule`` with its ``initial_score`` and ``initial_objective``, ``evaluations``,
     ``finished``, and ``config`` (the scenario searched, with its horizon, and the other arguments).
-    ``max_evaluations`` stops early (the record then has ``finished = False``).
+    ``max_evaluations`` stops early (the record then has ``finished = False``). ``init`` starts the
+    descent from a given schedule (``messages`` broadcasts per agent) instead of the uniform one.
     """
     from .evaluation import evaluate
 
@@ -145,8 +147,12 @@ def search_schedule(scenario: Scenario | str | Path, messages: int, out: str | P
         return _windows(summary.P_mean, ends_slots, summary.eps0_mean if tracking else None)
 
     ref = windows(evaluate(Periodic(reference_period), sc, seeds))
+    if init is not None:
+        init = [sorted({int(k) for k in sl}) for sl in init]
+        if len(init) != N or any(len(sl) != messages or sl[0] < 1 or sl[-1] > S - 1 for sl in init):
+            raise ValueError(f"init: expected {N} lists of {messages} distinct slots in [1, {S - 1}] each")
     config = {"scenario": sc.to_dict(), "messages": int(messages), "reference_period": int(reference_period),
-              "ends": ends, "seeds": seeds}
+              "ends": ends, "seeds": seeds, "init": init}
 
     def score(slots: list[list[int]]) -> tuple[float, np.ndarray]:
         v = windows(evaluate(OpenLoopSchedule(slots), sc, seeds))
@@ -159,9 +165,12 @@ def search_schedule(scenario: Scenario | str | Path, messages: int, out: str | P
             raise ValueError(f"resume {out}: it was searched with another configuration; pass the same "
                              "arguments or another output file")
     if state is None:
-        init = sorted({int(round(x)) for x in np.linspace((S - 1) / (messages + 1), (S - 1) * messages / (messages + 1),
-                                                          messages)})
-        best = [list(init) for _ in range(N)]
+        if init is None:
+            uniform = sorted({int(round(x)) for x in np.linspace((S - 1) / (messages + 1),
+                                                                 (S - 1) * messages / (messages + 1), messages)})
+            best = [list(uniform) for _ in range(N)]
+        else:
+            best = [list(sl) for sl in init]
         s, v = score(best)
         state = {"config": config, "schedule": best, "objective": s, "score": float(np.max(v / ref)),
                  "values": v.tolist(), "reference": ref.tolist(), "initial_schedule": best,

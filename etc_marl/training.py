@@ -121,8 +121,9 @@ def train(scenario: Scenario | str | Path = "di-formation", *, action_mode: str 
     sc = resolve_scenario(scenario)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    if timesteps < 1:
-        raise ValueError(f"timesteps: got {timesteps}, expected a positive number of agent-steps")
+    if timesteps < (0 if warm_start is not None else 1):
+        raise ValueError(f"timesteps: got {timesteps}, expected a positive number of agent-steps (0 is allowed "
+                         "with a warm start: the cloned actor is exported as it is)")
     env_kwargs = dict(env_kwargs or {})
     venv = SharedPolicyVecEnv(sc, num_envs=num_envs, action_mode=action_mode, lam=lam, reward_mode=reward_mode,
                               obs_normalization=obs_normalization, **env_kwargs)

@@ -119,3 +119,14 @@ def test_search_scores_the_tracking_error_when_there_is_a_reference(tmp_path):
     ref = evaluate(Periodic(10), sc, [0])
     assert rec["reference"][2] == pytest.approx(ref.eps0_mean[29]) and rec["reference"][5] == pytest.approx(
         ref.mean["eps0_T"])
+
+
+def test_search_starts_from_a_given_schedule(tmp_path):
+    init = [[3, 30], [4, 31], [5, 32], [6, 33], [7, 34], [8, 35]]
+    rec = search_schedule(SC, out=tmp_path / "i.json", init=init, **{**KW, "deltas": (1,)})
+    assert rec["initial_schedule"] == init
+    assert rec["objective"] <= rec["initial_objective"]
+    uniform = search_schedule(SC, out=tmp_path / "u.json", max_evaluations=1, **KW)
+    assert rec["initial_objective"] != uniform["initial_objective"]
+    with pytest.raises(ValueError, match="init: expected 6 lists of 2 distinct slots in"):
+        search_schedule(SC, out=tmp_path / "j.json", init=[[1, 2]] * 5, **KW)

@@ -164,5 +164,10 @@ def test_train_with_a_schedule_warm_start(tmp_path):
     assert (tmp_path / "run" / "warm_start.npz").exists()
     with pytest.raises(ValueError, match=r"searched on another scenario \(fields \['T'\] differ\)"):
         train(SC.replace(T=0.5), timesteps=1000, num_envs=4, out=tmp_path / "run2", warm_start=sched)
+    clone_only = train(SC, timesteps=0, num_envs=4, out=tmp_path / "clone", progress=False, warm_start=sched,
+                       bc_epochs=5)
+    assert json.loads(clone_only.with_suffix(".json").read_text())["timesteps"] == 0
+    with pytest.raises(ValueError, match="timesteps: got 0, expected a positive number"):
+        train(SC, timesteps=0, num_envs=4, out=tmp_path / "run4")
     with pytest.raises(ValueError, match="warm_start: needs action_mode 'broadcast'"):
         train(SC, action_mode="eta", timesteps=1000, num_envs=4, out=tmp_path / "run3", warm_start=sched)
