@@ -121,7 +121,8 @@ def _build_parser() -> argparse.ArgumentParser:
     ss.add_argument("--scenario", required=True, metavar="PRESET|FILE")
     ss.add_argument("--messages", type=int, required=True, metavar="M", help="broadcasts per agent after t = 0")
     ss.add_argument("--out", required=True, metavar="FILE.json")
-    ss.add_argument("--reference-period", type=int, default=20, metavar="K", help="periodic(K) to beat (20)")
+    ss.add_argument("--reference-period", default="20", metavar="K[,K2]",
+                    help="periodic(K) to beat (20), or one period per end")
     ss.add_argument("--horizon", type=float, default=None, metavar="T", help="episode length searched (scenario's T)")
     ss.add_argument("--ends", default=None, metavar="T1,T2", help="times at which P and its tail are scored (horizon)")
     ss.add_argument("--seeds", type=int, default=16, metavar="N", help="training seeds 500 … 500+N-1 (16)")
@@ -282,7 +283,12 @@ def search_schedule_cmd(args: argparse.Namespace) -> int:
     if args.seeds < 1:
         raise ValueError(f"seeds: got {args.seeds}, expected at least 1")
     init = None if args.init is None else OpenLoopSchedule.load(args.init).slots
-    rec = search_schedule(args.scenario, args.messages, args.out, reference_period=args.reference_period,
+    try:
+        periods = [int(x) for x in _csv(args.reference_period)]
+    except ValueError:
+        raise ValueError(f"reference-period: got {args.reference_period!r}, expected integers K or K1,K2") from None
+    rec = search_schedule(args.scenario, args.messages, args.out,
+                          reference_period=periods[0] if len(periods) == 1 else periods,
                           ends=ends, horizon=args.horizon, seeds=range(500, 500 + args.seeds), progress=True,
                           init=init)
     print(f"schedule written to {args.out}: worst ratio to periodic({args.reference_period}) {rec['score']:.4f} "

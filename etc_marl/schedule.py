@@ -108,15 +108,18 @@ def _windows(P_mean: np.ndarray, ends_slots: Sequence[int], eps0_mean: np.ndarra
 
 
 def search_schedule(scenario: Scenario | str | Path, messages: int, out: str | Path, *,
-                    reference_period: int = 20, ends: Sequence[float] | None = None, horizon: float | None = None,
+                    reference_period: int | Sequence[int] = 20, ends: Sequence[float] | None = None,
+                    horizon: float | None = None,
                     seeds: Sequence[int] = tuple(range(500, 516)), deltas: Sequence[int] = DELTAS,
                     resume: bool = True, max_evaluations: int | None = None, progress: bool = False,
                     init: Sequence[Sequence[int]] | None = None) -> dict:
     """Coordinate descent on a per-agent schedule of ``messages`` broadcasts after t = 0 (module docstring).
 
     Runs over ``horizon`` (default: the scenario's T) and scores against ``Periodic(reference_period)`` on
-    the same seeds at each time of ``ends`` (default: T), on P(q, t_e), the mean of P over [0.75 t_e, t_e] and,
-    for a scenario with a reference, ‖ε₀(t_e)‖. Writes ``out`` (JSON) after every improvement and
+    the same seeds at each time of ``ends`` (default: T) — or, with one period per end, against
+    ``Periodic(reference_period[e])`` at end e (e.g. ``[20, 30]`` with ends ``[2, 3]``: beat periodic(20) at
+    the horizon that counts and stay no worse than the periodic schedule of the same budget after it) — on
+    P(q, t_e), the mean of P over [0.75 t_e, t_e] and, for a scenario with a reference, ‖ε₀(t_e)‖. Writes ``out`` (JSON) after every improvement and
     resumes from it (``resume``), so an interrupted search loses at most one evaluation. Returns the saved
     record: ``schedule``, ``score`` (the worst ratio, < 1 where the schedule beats the reference
     everywhere), ``objective`` (what the descent minimises, :func:`objective`), ``values`` and
@@ -146,12 +149,20 @@ def search_schedule(scenario: Scenario | str | Path, messages: int, out: str | P
     def windows(summary) -> np.ndarray:
         return _windows(summary.P_mean, ends_slots, summary.eps0_mean if tracking else None)
 
-    ref = windows(evaluate(Periodic(reference_period), sc, seeds))
+    periods = [int(reference_period)] * len(ends) if isinstance(reference_period, int | np.integer) else [
+        int(p) for p in reference_period]
+    if len(periods) != len(ends) or min(periods) < 1:
+        raise ValueError(f"reference_period: got {reference_period!r}, expected a period >= 1 or one per end "
+                         f"({len(ends)})")
+    per_end = len(_windows(np.zeros(S), [S], np.zeros(S) if tracking else None))
+    measured = {p: windows(evaluate(Periodic(p), sc, seeds)) for p in sorted(set(periods))}
+    ref = np.concatenate([measured[p][e * per_end:(e + 1) * per_end] for e, p in enumerate(periods)])
     if init is not None:
         init = [sorted({int(k) for k in sl}) for sl in init]
         if len(init) != N or any(len(sl) != messages or sl[0] < 1 or sl[-1] > S - 1 for sl in init):
             raise ValueError(f"init: expected {N} lists of {messages} distinct slots in [1, {S - 1}] each")
-    config = {"scenario": sc.to_dict(), "messages": int(messages), "reference_period": int(reference_period),
+    config = {"scenario": sc.to_dict(), "messages": int(messages),
+              "reference_period": periods[0] if len(set(periods)) == 1 else periods,
               "ends": ends, "seeds": seeds, "init": init}
 
     def score(slots: list[list[int]]) -> tuple[float, np.ndarray]:

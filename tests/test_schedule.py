@@ -130,3 +130,13 @@ def test_search_starts_from_a_given_schedule(tmp_path):
     assert rec["initial_objective"] != uniform["initial_objective"]
     with pytest.raises(ValueError, match="init: expected 6 lists of 2 distinct slots in"):
         search_schedule(SC, out=tmp_path / "j.json", init=[[1, 2]] * 5, **KW)
+
+
+def test_one_reference_period_per_end(tmp_path):
+    rec = search_schedule(SC, 2, tmp_path / "p.json", reference_period=[5, 10], ends=[0.3, 0.4], seeds=[0],
+                          max_evaluations=1)
+    r5 = _windows(evaluate(Periodic(5), SC, [0]).P_mean, [30, 40])
+    r10 = _windows(evaluate(Periodic(10), SC, [0]).P_mean, [30, 40])
+    assert np.allclose(rec["reference"], [*r5[:2], *r10[2:]], rtol=1e-12)
+    with pytest.raises(ValueError, match="reference_period: got \\[5\\], expected a period >= 1 or one per end"):
+        search_schedule(SC, 2, tmp_path / "q.json", reference_period=[5], ends=[0.3, 0.4], seeds=[0])
