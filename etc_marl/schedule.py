@@ -119,8 +119,9 @@ def search_schedule(scenario: Scenario | str | Path, messages: int, out: str | P
     the same seeds at each time of ``ends`` (default: T) — or, with one period per end, against
     ``Periodic(reference_period[e])`` at end e (e.g. ``[20, 30]`` with ends ``[2, 3]``: beat periodic(20) at
     the horizon that counts and stay no worse than the periodic schedule of the same budget after it) — on
-    P(q, t_e), the mean of P over [0.75 t_e, t_e] and, for a scenario with a reference, ‖ε₀(t_e)‖. Writes ``out`` (JSON) after every improvement and
-    resumes from it (``resume``), so an interrupted search loses at most one evaluation. Returns the saved
+    P(q, t_e), the mean of P over [0.75 t_e, t_e] and, for a scenario with a reference, ‖ε₀(t_e)‖.
+    Writes ``out`` (JSON) after every improvement and resumes from it (``resume``), so an interrupted
+    search loses at most one evaluation. Returns the saved
     record: ``schedule``, ``score`` (the worst ratio, < 1 where the schedule beats the reference
     everywhere), ``objective`` (what the descent minimises, :func:`objective`), ``values`` and
     ``reference`` (per end: P(t_e), its tail mean and ‖ε₀(t_e)‖ with a reference), the uniform
