@@ -127,6 +127,8 @@ def _build_parser() -> argparse.ArgumentParser:
     ss.add_argument("--ends", default=None, metavar="T1,T2", help="times at which P and its tail are scored (horizon)")
     ss.add_argument("--seeds", type=int, default=16, metavar="N", help="training seeds 500 … 500+N-1 (16)")
     ss.add_argument("--init", metavar="FILE.json", help="start from this schedule file's schedule (default uniform)")
+    ss.add_argument("--max-evaluations", type=int, default=None, metavar="N",
+                    help="stop after N evaluations (the search is deterministic: the same N, the same schedule)")
 
     tf = sub.add_parser("train-front", help="train one policy per λ (resumable)",
                         description="One PPO policy per λ and action mode, skipping the finished ones.")
@@ -290,7 +292,7 @@ def search_schedule_cmd(args: argparse.Namespace) -> int:
     rec = search_schedule(args.scenario, args.messages, args.out,
                           reference_period=periods[0] if len(periods) == 1 else periods,
                           ends=ends, horizon=args.horizon, seeds=range(500, 500 + args.seeds), progress=True,
-                          init=init)
+                          init=init, max_evaluations=args.max_evaluations)
     print(f"schedule written to {args.out}: worst ratio to periodic({args.reference_period}) {rec['score']:.4f} "
           f"({rec['evaluations']} evaluations)")
     return 0

@@ -191,37 +191,40 @@ def search_schedule(scenario: Scenario | str | Path, messages: int, out: str | P
         _save(out, state)
     started = time.time() - state["wall_seconds"]
     best, bs = state["schedule"], state["objective"]
-    evals = state["evaluations"]
+    # where the descent is: δ index, position in the current pass over (agent, broadcast, ±δ), and
+    # whether this pass improved; saved with every improvement, so a resumed search evaluates the same
+    # candidates in the same order as an uninterrupted one (and max_evaluations = K is reproducible)
+    cursor = state.setdefault("cursor", {"position": 0, "improved": False})
     while state["delta_index"] < len(deltas) and not state["finished"]:
         delta = deltas[state["delta_index"]]
-        improved = True
-        while improved:
-            improved = False
-            for a in range(N):
-                for i in range(len(best[a])):
-                    for d in (-delta, delta):
-                        cand = [list(x) for x in best]
-                        cand[a][i] += d
-                        if not 1 <= cand[a][i] <= S - 1 or len(set(cand[a])) < len(cand[a]):
-                            continue
-                        cand[a].sort()
-                        if max_evaluations is not None and evals >= max_evaluations:
-                            state["wall_seconds"] = time.time() - started
-                            _save(out, state)
-                            return state
-                        s, v = score(cand)
-                        evals += 1
-                        state["evaluations"] = evals
-                        if s < bs:
-                            best, bs, improved = cand, s, True
-                            state.update(schedule=best, objective=s, score=float(np.max(v / ref)),
-                                         values=v.tolist(),
-                                         wall_seconds=time.time() - started)
-                            _save(out, state)
-            if progress:
-                print(f"δ = {delta}: worst ratio {state['score']:.4f} after {evals} evaluations, "
-                      f"{time.time() - started:.0f} s", flush=True)
-        state["delta_index"] += 1
+        moves = [(a, i, d) for a in range(N) for i in range(len(best[a])) for d in (-delta, delta)]
+        while cursor["position"] < len(moves):
+            a, i, d = moves[cursor["position"]]
+            cursor["position"] += 1
+            cand = [list(x) for x in best]
+            cand[a][i] += d
+            if not 1 <= cand[a][i] <= S - 1 or len(set(cand[a])) < len(cand[a]):
+                continue
+            cand[a].sort()
+            if max_evaluations is not None and state["evaluations"] >= max_evaluations:
+                cursor["position"] -= 1
+                state["wall_seconds"] = time.time() - started
+                _save(out, state)
+                return state
+            s, v = score(cand)
+            state["evaluations"] += 1
+            if s < bs:
+                best, bs = cand, s
+                cursor["improved"] = True
+                state.update(schedule=best, objective=s, score=float(np.max(v / ref)), values=v.tolist(),
+                             wall_seconds=time.time() - started)
+                _save(out, state)
+        if progress:
+            print(f"δ = {delta}: worst ratio {state['score']:.4f} after {state['evaluations']} evaluations, "
+                  f"{time.time() - started:.0f} s", flush=True)
+        if not cursor["improved"]:
+            state["delta_index"] += 1  # a pass without improvement: on to the next δ
+        cursor.update(position=0, improved=False)
         state["wall_seconds"] = time.time() - started
         _save(out, state)
     state["finished"] = True

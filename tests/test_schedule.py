@@ -94,9 +94,13 @@ def test_interrupted_search_resumes_to_the_same_result(searched, tmp_path):
     out = tmp_path / "s.json"
     part = search_schedule(SC, out=out, max_evaluations=15, **KW)
     assert not part["finished"] and part["evaluations"] == 15
+    part = search_schedule(SC, out=out, max_evaluations=40, **KW)  # a second interruption, mid-pass
+    assert not part["finished"] and part["evaluations"] == 40
     rest = search_schedule(SC, out=out, **KW)
     assert rest["finished"]
+    # the same candidates in the same order as the uninterrupted search
     assert rest["schedule"] == full["schedule"] and rest["score"] == full["score"]
+    assert rest["evaluations"] == full["evaluations"]
 
 
 def test_resume_refuses_another_configuration(searched, tmp_path):
