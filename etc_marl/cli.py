@@ -111,6 +111,8 @@ def _build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--warm-start", metavar="SCHEDULE.json",
                     help="behaviour-clone this schedule (etc-marl search-schedule) before PPO; broadcast mode")
     tr.add_argument("--bc-epochs", type=int, default=80, metavar="N", help="behaviour-cloning epochs (80)")
+    tr.add_argument("--critic-warmup", type=int, default=0, metavar="N",
+                    help="with --warm-start: train the critic alone for the first N agent-steps (0)")
     tr.add_argument("--learning-rate", type=float, default=None, metavar="X", help="PPO learning rate (3e-4)")
     tr.add_argument("--eta-space", choices=("unit", "raw"), default="unit",
                     help="eta mode's action: [-1, 1] mapped onto [0, eta_max] (unit, default) or [0, eta_max] (raw)")
@@ -272,7 +274,7 @@ def train_cmd(args: argparse.Namespace) -> int:
                  env_kwargs={"w_e": args.w_e, "unit_eta": args.eta_space == "unit", "w_P": args.w_p,
                              "p_scale": args.p_scale},
                  ppo_kwargs={} if args.learning_rate is None else {"learning_rate": args.learning_rate},
-                 warm_start=args.warm_start, bc_epochs=args.bc_epochs,
+                 warm_start=args.warm_start, bc_epochs=args.bc_epochs, critic_warmup=args.critic_warmup,
                  command=" ".join([PROG, *args.argv]))
     print(f"policy written to {path} (sidecar {path.with_suffix('.json')})")
     return 0

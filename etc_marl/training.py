@@ -108,11 +108,13 @@ def train(scenario: Scenario | str | Path = "di-formation", *, action_mode: str 
           resume: bool = False, reward_mode: str = "team", obs_normalization: str = "symlog",
           eval_every: int | None = None, eval_seeds: int = 10, checkpoint_every: int | None = None,
           progress: bool | None = None, ppo_kwargs: dict | None = None, command: str | None = None,
-          env_kwargs: dict | None = None, warm_start=None, bc_epochs: int = 80) -> Path:
+          env_kwargs: dict | None = None, warm_start=None, bc_epochs: int = 80, critic_warmup: int = 0) -> Path:
     """Train (or resume) one PPO triggering policy; returns the exported policy's path.
 
     ``warm_start``: a teacher policy, or the path of a schedule file (:mod:`etc_marl.schedule`), cloned into
     the actor before PPO starts (``bc_epochs`` epochs; fresh runs only, a resumed run has its weights).
+    ``critic_warmup``: with a warm start, the first this-many agent-steps train the critic only (the
+    cloned actor frozen), so that PPO's first advantages are not those of an untrained critic.
     """
     torch, PPO, BaseCallback = _import_rl()
     from .envs.sb3 import SharedPolicyVecEnv
@@ -146,7 +148,8 @@ def train(scenario: Scenario | str | Path = "di-formation", *, action_mode: str 
         if isinstance(warm_start, str | Path):
             from .schedule import OpenLoopSchedule
 
-            meta["warm_start"] = {"teacher": str(warm_start), "bc_epochs": int(bc_epochs)}
+            meta["warm_start"] = {"teacher": str(warm_start), "bc_epochs": int(bc_epochs),
+                                  "critic_warmup": int(critic_warmup)}
             teacher = OpenLoopSchedule.load(warm_start)
             if teacher.scenario_searched is not None and teacher.scenario_searched != sc.to_dict():
                 diff = sorted(k for k in set(sc.to_dict()) | set(teacher.scenario_searched)
@@ -155,7 +158,8 @@ def train(scenario: Scenario | str | Path = "di-formation", *, action_mode: str 
                                  f"(fields {diff} differ): train on the scenario it was searched on (with its "
                                  "horizon: --horizon)")
         else:
-            meta["warm_start"] = {"teacher": repr(warm_start), "bc_epochs": int(bc_epochs)}
+            meta["warm_start"] = {"teacher": repr(warm_start), "bc_epochs": int(bc_epochs),
+                                  "critic_warmup": int(critic_warmup)}
             teacher = warm_start
     started = time.time()
     prior_wall = 0.0
@@ -225,6 +229,17 @@ def train(scenario: Scenario | str | Path = "di-formation", *, action_mode: str 
                                               **{k: meta[k] for k in ("action_mode", "lam", "reward_mode",
                                                                       "obs_normalization")}}))
 
+    warmup = min(int(critic_warmup), timesteps) if warm_start is not None else 0
+    if done_steps < warmup:
+        # a cloned actor meets a critic that has never been trained: its first advantages are noise and
+        # PPO's first updates would undo the cloning; so train the critic alone first (actor frozen)
+        actor = [*model.policy.mlp_extractor.policy_net.parameters(), *model.policy.action_net.parameters()]
+        for prm in actor:
+            prm.requires_grad_(False)
+        model.learn(warmup - done_steps, callback=Hooks(), reset_num_timesteps=False, tb_log_name="ppo")
+        for prm in actor:
+            prm.requires_grad_(True)
+        done_steps = model.num_timesteps
     remaining = timesteps - done_steps
     if remaining > 0:
         model.learn(remaining, callback=Hooks(), reset_num_timesteps=False, tb_log_name="ppo")

@@ -1,10 +1,19 @@
-"""Reproduce the shipped learned policies (etc_marl/policies/): PPO in eta mode on SharedPolicyVecEnv.
+"""Reproduce the shipped learned policies (etc_marl/policies/).
 
-    python examples/train_ppo.py [--only NAME ...] [--out runs/shipped] [--ship]
+    python examples/train_ppo.py [--only NAME ...] [--out runs/shipped] [--search] [--ship]
 
-Each policy is one `etc-marl train` run (the exact command, seed, git revision, timesteps and wall time
-are in its sidecar, etc_marl/policies/NAME.json); this script runs them all, and with --ship copies the
-results into etc_marl/policies/. Needs the rl extra: pip install torch==2.13.0 ".[rl]".
+Two recipes, each one `etc-marl` command line (the exact command, seed, git revision, timesteps and wall
+time are in each policy's sidecar, etc_marl/policies/NAME.json):
+
+* ``*-eta-lam*``: PPO in eta mode (the policy picks Theorem 1's η each slot), from a random start.
+* ``*-cloned``: behaviour cloning of an open-loop schedule (``examples/schedules/SCENARIO.json``, found by
+  ``etc-marl search-schedule``), then PPO fine-tuning in broadcast mode on the compressed formation cost
+  (``--p-scale``), over a 3 s horizon so that the policy cannot profit from the end of a 2 s episode.
+  ``--search`` runs the schedule search again first (resumable; 20–40 min per scenario on 2 cores)
+  instead of using the shipped schedule file.
+
+With --ship the results are copied into etc_marl/policies/. Needs the rl extra:
+pip install torch==2.13.0 ".[rl]".
 """
 
 import argparse
@@ -13,29 +22,55 @@ from pathlib import Path
 
 from etc_marl.cli import main as cli
 
-COMMON = ["--action-mode", "eta", "--timesteps", "600000", "--num-envs", "64", "--seed", "0",
-          "--reward-mode", "local", "--w-e", "1.0"]
+ROOT = Path(__file__).resolve().parents[1]
+SCHEDULES = ROOT / "examples" / "schedules"
+
+ETA = ["--action-mode", "eta", "--timesteps", "600000", "--num-envs", "64", "--seed", "0",
+       "--reward-mode", "local", "--w-e", "1.0"]
 SHIPPED = {
-    "di-formation-eta-lam0.003": ["--scenario", "di-formation", "--lambda", "0.003", "--eta-space", "raw"],
-    "di-formation-eta-lam0.03": ["--scenario", "di-formation", "--lambda", "0.03", "--eta-space", "raw"],
-    "di-formation-eta-lam0.1": ["--scenario", "di-formation", "--lambda", "0.1", "--eta-space", "raw"],
-    "ss-formation-eta-lam0.001": ["--scenario", "ss-formation", "--lambda", "0.001", "--eta-space", "unit"],
-    "ss-formation-eta-lam0.03": ["--scenario", "ss-formation", "--lambda", "0.03", "--eta-space", "unit"],
-    "di-tracking-eta-lam0.003": ["--scenario", "di-tracking", "--lambda", "0.003", "--eta-space", "raw"],
-    "di-tracking-eta-lam0.03": ["--scenario", "di-tracking", "--lambda", "0.03", "--eta-space", "raw"],
+    "di-formation-eta-lam0.003": ["--scenario", "di-formation", "--lambda", "0.003", "--eta-space", "raw", *ETA],
+    "di-formation-eta-lam0.03": ["--scenario", "di-formation", "--lambda", "0.03", "--eta-space", "raw", *ETA],
+    "di-formation-eta-lam0.1": ["--scenario", "di-formation", "--lambda", "0.1", "--eta-space", "raw", *ETA],
+    "ss-formation-eta-lam0.001": ["--scenario", "ss-formation", "--lambda", "0.001", "--eta-space", "unit", *ETA],
+    "ss-formation-eta-lam0.03": ["--scenario", "ss-formation", "--lambda", "0.03", "--eta-space", "unit", *ETA],
+    "di-tracking-eta-lam0.003": ["--scenario", "di-tracking", "--lambda", "0.003", "--eta-space", "raw", *ETA],
+    "di-tracking-eta-lam0.03": ["--scenario", "di-tracking", "--lambda", "0.03", "--eta-space", "raw", *ETA],
+}
+
+# name: (schedule search arguments, training arguments after --warm-start FILE)
+CLONED = {
+    "ss-formation-cloned": (
+        ["--scenario", "ss-formation", "--horizon", "3", "--ends", "2,3", "--messages", "16",
+         "--reference-period", "12"],
+        ["--scenario", "ss-formation", "--horizon", "3", "--timesteps", "600000", "--learning-rate", "1e-5",
+         "--p-scale", "1e-4", "--w-p", "1e4", "--lambda", "0.03", "--w-e", "0", "--reward-mode", "local",
+         "--seed", "0"]),
 }
 
 
 def run() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", nargs="+", choices=sorted(SHIPPED))
+    ap.add_argument("--only", nargs="+", choices=sorted([*SHIPPED, *CLONED]))
     ap.add_argument("--out", default="runs/shipped")
+    ap.add_argument("--search", action="store_true", help="search the schedules again instead of using "
+                                                          "examples/schedules/")
     ap.add_argument("--ship", action="store_true", help="copy the policies into etc_marl/policies/")
     args = ap.parse_args()
-    dest = Path(__file__).resolve().parents[1] / "etc_marl" / "policies"
-    for name in args.only or sorted(SHIPPED):
+    dest = ROOT / "etc_marl" / "policies"
+    for name in args.only or sorted([*SHIPPED, *CLONED]):
         out = Path(args.out) / name
-        if cli(["train", *SHIPPED[name], *COMMON, "--out", str(out), "--resume"]) != 0:
+        if name in SHIPPED:
+            cmd = ["train", *SHIPPED[name], "--out", str(out), "--resume"]
+        else:
+            search, train = CLONED[name]
+            scenario = search[search.index("--scenario") + 1]
+            schedule = SCHEDULES / f"{scenario}.json"
+            if args.search:
+                schedule = Path(args.out) / f"{scenario}.schedule.json"
+                if cli(["search-schedule", *search, "--out", str(schedule)]) != 0:
+                    raise SystemExit(f"the schedule search for {name} failed")
+            cmd = ["train", *train, "--warm-start", str(schedule), "--out", str(out), "--resume"]
+        if cli(cmd) != 0:
             raise SystemExit(f"training {name} failed")
         if args.ship:
             shutil.copy(out / "policy.npz", dest / f"{name}.npz")

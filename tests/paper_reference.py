@@ -353,7 +353,15 @@ def _rhs(t, y, ctx, d_slot):
     return _pack(dq, dqd, dthb, dqh, dqhd, dthh)
 
 
-def _parse_policy(policy: str):
+def _parse_policy(policy, S: int, N: int):
+    """(kind, argument): the period of "periodic:K", the [S, N] table of a schedule array, else None."""
+    if isinstance(policy, np.ndarray):
+        if policy.dtype != np.bool_ or policy.shape != (S, N):
+            raise ValueError(f"a schedule policy must be a bool array of shape {(S, N)}, "
+                             f"got {policy.dtype} {policy.shape}")
+        return "schedule", policy.copy()
+    if not isinstance(policy, str):
+        raise ValueError(f"unknown policy {policy!r}")
     if policy in ("ctc", "always", "never"):
         return policy, None
     if policy.startswith("periodic:"):
@@ -364,7 +372,7 @@ def _parse_policy(policy: str):
     raise ValueError(f"unknown policy {policy!r}")
 
 
-def simulate(cfg: dict, d: np.ndarray, theta_bar0: np.ndarray, policy: str = "ctc",
+def simulate(cfg: dict, d: np.ndarray, theta_bar0: np.ndarray, policy: str | np.ndarray = "ctc",
              method: str = "DOP853", rtol: float = 1e-10, atol: float = 1e-12, *,
              model_theta: str = "message") -> dict:
     """Simulate one episode of the paper's MAS, slot by slot.
@@ -376,7 +384,9 @@ def simulate(cfg: dict, d: np.ndarray, theta_bar0: np.ndarray, policy: str = "ct
         perturbation{dmax, frame}, reference None | {"kind": "paper", "mode": ...}).
     d : [S, N, n] perturbation of each slot (earth frame, or body frame d_b if frame == "body").
     theta_bar0 : [N, p] initial parameter estimates theta_bar_i(0); true agents use theta_nominal.
-    policy : "ctc" (Theorem 1), "always", "never" or "periodic:K" (slots k with k % K == 0).
+    policy : "ctc" (Theorem 1), "always", "never", "periodic:K" (slots k with k % K == 0), or an
+        open-loop schedule: a bool array [S, N], policy[k, i] True when agent i broadcasts in slot k
+        (row 0 is ignored: every agent broadcasts in slot 0, as for the other policies).
     method, rtol, atol : passed to ``solve_ivp``, restarted at every slot boundary.
     model_theta : which parameters build M_hat, C_hat of the accurate estimator. "message"
         (eq:ModeleLineaire as printed: theta_bar_j at the last message) or "estimate" (the adapted
@@ -417,7 +427,7 @@ def simulate(cfg: dict, d: np.ndarray, theta_bar0: np.ndarray, policy: str = "ct
     theta_bar0 = np.asarray(theta_bar0, dtype=float)
     if theta_bar0.shape != (N, p):
         raise ValueError(f"theta_bar0 must have shape {(N, p)}, got {theta_bar0.shape}")
-    kind, period = _parse_policy(policy)
+    kind, arg = _parse_policy(policy, S, N)
 
     ctx = {
         "model": model, "N": N, "n": n, "p": p, "gains": gains, "K": K, "offsets": offsets,
@@ -446,7 +456,9 @@ def simulate(cfg: dict, d: np.ndarray, theta_bar0: np.ndarray, policy: str = "ct
         elif kind == "never":
             bc = np.zeros(N, dtype=bool)
         elif kind == "periodic":
-            bc = np.full(N, k % period == 0)
+            bc = np.full(N, k % arg == 0)
+        elif kind == "schedule":  # open loop: row k of the table
+            bc = arg[k].copy()
         else:  # Theorem 1: either CTC; sides were evaluated on this very state at the end of slot k-1
             sides = out_sides[k - 1]
             bc = (sides[:, 0] <= sides[:, 1]) | (sides[:, 2] >= sides[:, 3])

@@ -8,21 +8,35 @@ sides of the ship (they contain differences such as q̂ − q); so the sides are
 substeps (same perturbations and θ̄(0), which depend on the seed only), where that error is ~250× smaller.
 """
 
+import json
+import os
+from pathlib import Path
+
 import numpy as np
 import paper_reference as ref
 import pytest
 
 from etc_marl import BatchSimulator, preset
 from etc_marl.rollout import rollout
+from etc_marl.schedule import OpenLoopSchedule
 
 SEED = 3
 FINE_SUBSTEPS = 16
+# open-loop schedules: <dir>/<scenario>.json, key "schedule" (one list of slots k >= 1 per agent)
+SCHEDULE_DIR = Path(os.environ.get("ETC_MARL_SCHEDULE_DIR",
+                                   Path(__file__).resolve().parent.parent / "examples" / "schedules"))
 
 
 def _record(sc, policy="ctc", seed=SEED):
-    """Run one episode; return θ̄(0) [N, p], d [S, N, n] and the outputs at the slot ends."""
+    """Run one episode; return θ̄(0) [N, p], d [S, N, n] and the outputs at the slot ends.
+
+    ``policy``: "ctc", "always", or an :class:`OpenLoopSchedule` (run through its own ``reset``/``__call__``).
+    """
     sim = BatchSimulator(sc, 1)
     sim.reset(seed)
+    if isinstance(policy, OpenLoopSchedule):
+        policy.reset(1, sc, seed)
+        obs_dummy = np.zeros((1, sc.N, 25), dtype=np.float32)  # the schedule reads the clock only
     theta_bar0 = sim.theta_msg[0].copy()  # the t = 0 message carries θ̄(0)
     out = {k: [] for k in ("d", "P", "eps0", "broadcast", "sides")}
 
@@ -37,6 +51,8 @@ def _record(sc, policy="ctc", seed=SEED):
     while not sim.done:
         if policy == "ctc":
             dec = sim.trigger()
+        elif isinstance(policy, OpenLoopSchedule):
+            dec = policy(obs_dummy)
         elif policy == "always":
             dec = np.ones((1, sc.N), dtype=bool)
         else:
@@ -143,3 +159,75 @@ def test_rollout_policies_match_reference(name, T, policy):
     np.testing.assert_allclose(r.q[1:, 0], res["q"], rtol=0, atol=1e-6 * np.max(np.abs(res["q"])))
     if sc.reference is not None:
         assert _rel(r.eps0[:, 0], res["eps0"]) < 1e-5
+
+
+# --------------------------------------------------------------------------------------------------
+# Open-loop schedules over the presets' full horizon (T = 2 s, 200 slots)
+# --------------------------------------------------------------------------------------------------
+
+_RUNS = {}
+
+
+def _schedule_slots(name, S):
+    """The schedule of ``SCHEDULE_DIR/<name>.json`` with the slots >= S dropped (skip when absent)."""
+    path = SCHEDULE_DIR / f"{name}.json"
+    if not path.exists():
+        pytest.skip(f"no schedule file {path} (set ETC_MARL_SCHEDULE_DIR to test another directory)")
+    slots = json.loads(path.read_text())["schedule"]
+    return [sorted({int(k) for k in sl if int(k) < S}) for sl in slots]
+
+
+def _run_both(name, policy):
+    """(package outputs, reference outputs, expected broadcast matrix or None) of ``preset(name)``, seed SEED,
+    ``policy`` "always" or "schedule" (the schedule file's); cached, the SS runs take seconds."""
+    key = (name, policy, str(SCHEDULE_DIR))
+    if key not in _RUNS:
+        sc = preset(name)
+        S, N = sc.num_slots, sc.N
+        if policy == "schedule":
+            slots = _schedule_slots(name, S)
+            assert len(slots) == N, f"{name}: the schedule has {len(slots)} agents, the preset {N}"
+            table = np.zeros((S, N), dtype=bool)
+            table[0] = True  # t = 0: everyone (reset)
+            for i, sl in enumerate(slots):
+                table[sl, i] = True
+            theta_bar0, out = _record(sc, OpenLoopSchedule(slots))
+            res = _reference(sc, out["d"], theta_bar0, table)
+        else:
+            table = None
+            theta_bar0, out = _record(sc, policy)
+            res = _reference(sc, out["d"], theta_bar0, policy)
+        _RUNS[key] = (out, res, table)
+    return _RUNS[key]
+
+
+@pytest.mark.parametrize("name", ["ss-formation", "di-formation"])
+def test_schedule_matches_reference(name):
+    out, res, table = _run_both(name, "schedule")
+    sc = preset(name)
+    assert out["d"].shape == (sc.num_slots, sc.N, sc.n)
+    assert np.array_equal(out["broadcast"], table), "the package did not broadcast in the schedule's slots"
+    assert np.array_equal(res["broadcast"], table), "the reference did not broadcast in the schedule's slots"
+    assert _rel(out["P"], res["P"]) < 1e-6, f"P differs by {_rel(out['P'], res['P']):.3g} (relative)"
+    assert np.all(out["eps0"] == 0.0)
+
+
+def test_schedule_beats_always_on_ss_formation(record_property):
+    """The surprise to confirm: on ss-formation an open-loop schedule of ~5 % of the slots ends at a lower
+    P(q, T) than broadcasting in every slot, in the package and in the reference alike."""
+    name = "ss-formation"
+    sched_out, sched_res, table = _run_both(name, "schedule")
+    always_out, always_res, _ = _run_both(name, "always")
+    np.testing.assert_array_equal(sched_out["d"], always_out["d"])  # same seed, same perturbations
+    assert always_res["broadcast"].all()
+    assert _rel(always_out["P"], always_res["P"]) < 1e-6
+    values = {"package": (sched_out["P"][-1], always_out["P"][-1]),
+              "reference": (sched_res["P"][-1], always_res["P"][-1])}
+    msg = (f"{name}, seed {SEED}, schedule of {int(table.sum())} messages ({table[1:].mean():.1%} of the slots "
+           "after t = 0) vs always: P(q, T) = " + "; ".join(
+               f"{k} {a:.6g} vs {b:.6g}" for k, (a, b) in values.items()))
+    print(msg)
+    for k, (a, b) in values.items():
+        record_property(f"P_T_schedule_{k}", float(a))
+        record_property(f"P_T_always_{k}", float(b))
+    assert all(a < b for a, b in values.values()), msg

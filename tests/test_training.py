@@ -164,6 +164,13 @@ def test_train_with_a_schedule_warm_start(tmp_path):
     assert (tmp_path / "run" / "warm_start.npz").exists()
     with pytest.raises(ValueError, match=r"searched on another scenario \(fields \['T'\] differ\)"):
         train(SC.replace(T=0.5), timesteps=1000, num_envs=4, out=tmp_path / "run2", warm_start=sched)
+    # a critic warm-up over the whole budget leaves the cloned actor exactly as it was
+    frozen = train(SC, timesteps=1000, num_envs=4, out=tmp_path / "frozen", progress=False, warm_start=sched,
+                   bc_epochs=5, critic_warmup=1000)
+    with np.load(frozen) as a, np.load(tmp_path / "frozen" / "warm_start.npz") as b:
+        assert set(a.files) == set(b.files) and all(np.array_equal(a[k], b[k]) for k in a.files)
+    with np.load(path) as a, np.load(tmp_path / "run" / "warm_start.npz") as b:
+        assert not all(np.array_equal(a[k], b[k]) for k in a.files), "without the warm-up PPO moves the actor"
     clone_only = train(SC, timesteps=0, num_envs=4, out=tmp_path / "clone", progress=False, warm_start=sched,
                        bc_epochs=5)
     assert json.loads(clone_only.with_suffix(".json").read_text())["timesteps"] == 0
