@@ -123,7 +123,10 @@ def run_compare(scenario: Scenario | str | Path = "di-formation", policies: list
     for label, make in grid:
         summaries.append(run(label, make))
     for pol in learned:
-        summaries.append(run(f"learned:{pol.knob}:{getattr(pol, 'tag', '')}", lambda pol=pol: pol))
+        # the weights' hash in the key: two policies with the same λ and file name are different points
+        path = getattr(pol, "path", None)
+        digest = hashlib.sha1(Path(path).read_bytes()).hexdigest()[:12] if path is not None else repr(pol)
+        summaries.append(run(f"learned:{pol.knob}:{getattr(pol, 'tag', '')}:{digest}", lambda pol=pol: pol))
     if "random" in names:
         # Bernoulli at the per-slot rate each analytic point reached (t = 0 excluded): what timing is worth
         S = sc.num_slots

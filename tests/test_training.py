@@ -178,3 +178,23 @@ def test_train_with_a_schedule_warm_start(tmp_path):
         train(SC, timesteps=0, num_envs=4, out=tmp_path / "run4")
     with pytest.raises(ValueError, match="warm_start: needs action_mode 'broadcast'"):
         train(SC, action_mode="eta", timesteps=1000, num_envs=4, out=tmp_path / "run3", warm_start=sched)
+
+
+def test_compare_cache_tells_apart_policies_with_the_same_lambda_and_name(trained, tmp_path):
+    """The resumable comparison keys a learned point by its weights, not only by λ and file name."""
+    _, path = trained
+    for d in ("a", "b"):
+        (tmp_path / d).mkdir()
+        shutil.copy(path, tmp_path / d / "policy.npz")
+        shutil.copy(path.with_suffix(".json"), tmp_path / d / "policy.json")
+    with np.load(tmp_path / "b" / "policy.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    last = max(int(k[1:]) for k in arrays if k.startswith("b"))
+    arrays[f"b{last}"] = np.array([-50.0, 50.0], dtype=arrays[f"b{last}"].dtype)  # always broadcast
+    np.savez(tmp_path / "b" / "policy.npz", **arrays)
+    out = tmp_path / "cmp"
+    a, _ = run_compare(SC, policies=["learned"], num_seeds=2, learned=[LearnedPolicy(tmp_path / "a" / "policy.npz")],
+                       out=out, progress=False)
+    b, _ = run_compare(SC, policies=["learned"], num_seeds=2, learned=[LearnedPolicy(tmp_path / "b" / "policy.npz")],
+                       out=out, progress=False)
+    assert b[-1].mean["r_com"] == 100.0 and a[-1].mean["r_com"] < 100.0
