@@ -82,8 +82,10 @@ class _Progress:
 
 def run_compare(scenario: Scenario | str | Path = "di-formation", policies: list[str] | None = None,
                 num_seeds: int = 20, out: str | Path | None = None, progress: bool | None = None,
-                learned: list[Policy] | None = None) -> tuple[list[Summary], list[list[int]]]:
-    """Evaluate every policy point; returns the summaries and, per point, the indices that dominate it."""
+                learned: list[Policy] | None = None, first_seed: int = HELD_OUT_SEED,
+                ) -> tuple[list[Summary], list[list[int]]]:
+    """Evaluate every policy point on seeds ``first_seed`` … ``first_seed + num_seeds − 1``; returns the
+    summaries and, per point, the indices that dominate it."""
     sc = resolve_scenario(scenario)
     names = list(policies or DEFAULT_POLICIES)
     for n in names:
@@ -91,7 +93,7 @@ def run_compare(scenario: Scenario | str | Path = "di-formation", policies: list
             raise ValueError(f"policies: got {n!r}, expected names from {POLICY_NAMES}")
     if num_seeds < 1:
         raise ValueError(f"seeds: got {num_seeds}, expected at least 1")
-    seeds = list(range(HELD_OUT_SEED, HELD_OUT_SEED + num_seeds))
+    seeds = list(range(int(first_seed), int(first_seed) + num_seeds))
     outdir = Path(out) if out is not None else None
     done: dict[str, dict] = {}
     if outdir is not None:

@@ -6,10 +6,11 @@ Two recipes, each one `etc-marl` command line (the exact command, seed, git revi
 time are in each policy's sidecar, etc_marl/policies/NAME.json):
 
 * ``*-eta-lam*``: PPO in eta mode (the policy picks Theorem 1's η each slot), from a random start.
-* ``*-cloned``: behaviour cloning of an open-loop schedule (``examples/schedules/SCENARIO.json``, found by
-  ``etc-marl search-schedule``), then PPO fine-tuning in broadcast mode on the compressed formation cost
-  (``--p-scale``), over a 3 s horizon so that the policy cannot profit from the end of a 2 s episode.
-  ``--search`` runs the schedule search again first (resumable; 20–40 min per scenario on 2 cores)
+* ``*-cloned``: behaviour cloning (broadcast mode) of an open-loop schedule
+  (``examples/schedules/SCENARIO.json``, found by ``etc-marl search-schedule`` over a 3 s horizon scored at
+  2 s and 3 s, so that the schedule cannot profit from the end of a 2 s episode); ``*-cloned-ppo``: the
+  same, then PPO fine-tuning (critic warm-up first) on the compressed formation cost (``--p-scale``).
+  ``--search`` runs the schedule search again first (resumable; 10–30 min per scenario on 2 cores)
   instead of using the shipped schedule file.
 
 With --ship the results are copied into etc_marl/policies/. Needs the rl extra:
@@ -38,13 +39,27 @@ SHIPPED = {
 }
 
 # name: (schedule search arguments, training arguments after --warm-start FILE)
+SEARCH = {
+    # reproduces examples/schedules/ss-formation.json exactly (the search is deterministic)
+    "ss-formation": ["--scenario", "ss-formation", "--horizon", "3", "--ends", "2,3", "--messages", "16",
+                     "--reference-period", "12", "--max-evaluations", "689"],
+    # reproduces examples/schedules/di-formation.json exactly from its start, di-formation.init.json (an
+    # exploratory 2 s search, see examples/schedules/README.md); from the uniform start the same search
+    # stood at a worst ratio of 1.04 instead of 0.96 after 300 evaluations
+    "di-formation": ["--scenario", "di-formation", "--horizon", "3", "--ends", "2,3", "--messages", "9",
+                     "--reference-period", "20,30", "--init", str(SCHEDULES / "di-formation.init.json"),
+                     "--max-evaluations", "318"],
+}
+CLONE = ["--horizon", "3", "--timesteps", "0", "--seed", "0"]
+FINE_TUNE = ["--horizon", "3", "--timesteps", "900000", "--critic-warmup", "300000", "--learning-rate", "3e-6",
+             "--w-e", "0", "--reward-mode", "local", "--seed", "0"]
 CLONED = {
-    "ss-formation-cloned": (
-        ["--scenario", "ss-formation", "--horizon", "3", "--ends", "2,3", "--messages", "16",
-         "--reference-period", "12"],
-        ["--scenario", "ss-formation", "--horizon", "3", "--timesteps", "600000", "--learning-rate", "1e-5",
-         "--p-scale", "1e-4", "--w-p", "1e4", "--lambda", "0.03", "--w-e", "0", "--reward-mode", "local",
-         "--seed", "0"]),
+    "di-formation-cloned": ("di-formation", ["--scenario", "di-formation", *CLONE]),
+    "di-formation-cloned-ppo": ("di-formation", ["--scenario", "di-formation", *FINE_TUNE, "--p-scale", "0.01",
+                                                 "--w-p", "100", "--lambda", "0.01"]),
+    "ss-formation-cloned": ("ss-formation", ["--scenario", "ss-formation", *CLONE]),
+    "ss-formation-cloned-ppo": ("ss-formation", ["--scenario", "ss-formation", *FINE_TUNE, "--p-scale", "1e-4",
+                                                 "--w-p", "1e4", "--lambda", "0.03"]),
 }
 
 
@@ -62,12 +77,11 @@ def run() -> None:
         if name in SHIPPED:
             cmd = ["train", *SHIPPED[name], "--out", str(out), "--resume"]
         else:
-            search, train = CLONED[name]
-            scenario = search[search.index("--scenario") + 1]
+            scenario, train = CLONED[name]
             schedule = SCHEDULES / f"{scenario}.json"
             if args.search:
                 schedule = Path(args.out) / f"{scenario}.schedule.json"
-                if cli(["search-schedule", *search, "--out", str(schedule)]) != 0:
+                if cli(["search-schedule", *SEARCH[scenario], "--out", str(schedule)]) != 0:
                     raise SystemExit(f"the schedule search for {name} failed")
             cmd = ["train", *train, "--warm-start", str(schedule), "--out", str(out), "--resume"]
         if cli(cmd) != 0:
