@@ -157,10 +157,29 @@ def test_shipped_policies_load_and_act_without_torch(scenario):
     sc = preset(scenario)
     for p in paths:
         pol = LearnedPolicy(p)
-        assert pol.meta["scenario"]["name"] == scenario and pol.action_mode == "eta"
+        assert pol.meta["scenario"]["name"] == scenario and pol.action_mode in ("eta", "broadcast")
         pol.reset(2, sc)
-        eta = pol(np.zeros((2, sc.N, OBS_DIM), np.float32))
-        assert eta.shape == (2, sc.N) and np.all((eta >= 0) & (eta <= pol.eta_max))
+        act = pol(np.zeros((2, sc.N, OBS_DIM), np.float32))
+        assert act.shape == (2, sc.N)
+        if pol.action_mode == "eta":
+            assert np.all((act >= 0) & (act <= pol.eta_max))
+        else:
+            assert act.dtype == np.bool_
+
+
+@pytest.mark.parametrize("scenario, period", [("di-formation", 20), ("ss-formation", 12)])
+def test_shipped_cloned_policies_beat_periodic_with_fewer_messages(scenario, period):
+    """The result of docs/RESULTS.md, on seeds it never used: the cloned policy sends at least 30 % fewer
+    messages than periodic(period) with a lower mean P(q,T) and P_tail."""
+    from etc_marl.baselines import LearnedPolicy, Periodic
+    from etc_marl.evaluation import evaluate
+    from etc_marl.policies import HERE
+
+    seeds = range(3_000_000, 3_000_020)
+    cloned = evaluate(LearnedPolicy(HERE / f"{scenario}-cloned.npz"), scenario, seeds).mean
+    periodic = evaluate(Periodic(period), scenario, seeds).mean
+    assert cloned["messages"] <= 0.7 * periodic["messages"]
+    assert cloned["P_T"] < periodic["P_T"] and cloned["P_tail"] < periodic["P_tail"]
 
 
 def test_threaded_observation_pass_equals_serial():
