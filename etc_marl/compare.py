@@ -129,6 +129,7 @@ def run_compare(scenario: Scenario | str | Path = "di-formation", policies: list
         path = getattr(pol, "path", None)
         digest = hashlib.sha1(Path(path).read_bytes()).hexdigest()[:12] if path is not None else repr(pol)
         summaries.append(run(f"learned:{pol.knob}:{getattr(pol, 'tag', '')}:{digest}", lambda pol=pol: pol))
+        summaries[-1].tag = getattr(pol, "tag", None)
     if "random" in names:
         # Bernoulli at the per-slot rate each analytic point reached (t = 0 excluded): what timing is worth
         S = sc.num_slots
@@ -154,10 +155,13 @@ def _from_saved(rec: dict) -> Summary:
     records = [EpisodeRecord(**r) for r in rec["records"]]
     s = summarize(records, row["policy"], row["knob"], row["scenario"])
     s.P_mean = None if rec.get("P_mean") is None else np.array(rec["P_mean"])
+    s.tag = row.get("tag")
     return s
 
 
 def label(s: Summary) -> str:
+    if s.tag:
+        return f"{s.policy}:{s.tag}"
     return s.policy if s.knob is None else f"{s.policy}({s.knob:g})"
 
 
@@ -169,9 +173,13 @@ def table(summaries: list[Summary], dom: list[list[int]], scenario: Scenario) ->
         head += f" {'‖ε₀(T)‖':>18s}"
     head += "  dominated by"
     lines = [head, "-" * len(head)]
+    tags = []
     for s, d in zip(summaries, dom, strict=True):
         m, c = s.mean, s.ci95
         knob = "" if s.knob is None else f"{s.knob:g}"
+        if s.tag:  # a learned policy: its knob is λ; the file tells it apart (listed below the table)
+            tags.append(s.tag)
+            knob = f"[{len(tags)}]"
         line = (f"{s.policy:<10s} {knob:>9s} {m['r_com']:7.2f} ± {c['r_com']:5.2f} "
                 f"{m['P_T']:10.3e} ± {c['P_T']:7.1e} {m['P_tail']:10.3e} ± {c['P_tail']:7.1e}")
         if tracking:
@@ -181,6 +189,7 @@ def table(summaries: list[Summary], dom: list[list[int]], scenario: Scenario) ->
         if s.diverged:
             line += f"  [{s.diverged} diverged]"
         lines.append(line)
+    lines += [f"[{k}] {t}" for k, t in enumerate(tags, 1)]
     return "\n".join(lines)
 
 

@@ -55,10 +55,11 @@ class Summary:
     records: list[EpisodeRecord] = field(default_factory=list)
     P_mean: np.ndarray | None = None  # [S] mean P(q,t) over the episodes, at the slot ends
     eps0_mean: np.ndarray | None = None  # [S] mean ‖ε₀(t)‖ over the episodes, at the slot ends
+    tag: str | None = None  # which file, for a learned policy (its knob λ alone does not tell them apart)
 
     def row(self) -> dict:
         """A flat record: policy, knob, the means (``r_com``, ``P_T`` …) and their ``*_ci95``."""
-        out: dict = {"policy": self.policy, "knob": self.knob, "scenario": self.scenario, "n": self.n,
+        out: dict = {"policy": self.policy, "knob": self.knob, "tag": self.tag, "scenario": self.scenario, "n": self.n,
                      "diverged": self.diverged}
         for k, v in self.mean.items():
             out[k] = v

@@ -32,7 +32,8 @@ def main(dirs: list[str]) -> None:
                 who, rc, sv = f"{b['policy']}({b['knob']:g})", f"{b['r_com']:.2f}", f"{100 * saving:.0f} %"
             s2, i2 = message_saving(r, base, keys, rtol=0.02)
             tol = "—" if i2 is None else f"{100 * s2:.0f} % vs {base[i2]['policy']}({base[i2]['knob']:g})"
-            print(f"| {r['knob']:g} | {r['r_com']:.2f} ± {r['r_com_ci95']:.2f} | {r['P_T']:.3e} | {r['P_tail']:.3e} "
+            name = f"{r.get('tag') or 'learned'} ({r['knob']:g})"
+            print(f"| {name} | {r['r_com']:.2f} ± {r['r_com_ci95']:.2f} | {r['P_T']:.3e} | {r['P_tail']:.3e} "
                   f"| {r['eps0_T']:.3g} | {who} | {rc} | {sv} | {tol} |")
 
 
