@@ -4,14 +4,15 @@
 
 Clones AnalyticTrigger(η) on 3 episodes' worth of its own observations (64 episodes × 6 agents), then runs
 PPO (lr 5e-5, no entropy bonus) for 4 × 300 000 agent-steps, evaluating each stage on the 20 held-out
-seeds. Writes runs/bc_<scenario>_*.npz policies. Needs the rl extra.
+seeds. Writes runs/bc_<scenario>_*.npz policies. Needs the rl extra. (The figures of docs/RESULTS.md were
+measured with this script at commit 2e4d200, whose cloning loop shuffled with torch's global generator;
+it now calls ``etc_marl.training.behaviour_clone``.)
 """
 
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 from stable_baselines3 import PPO
 
@@ -20,7 +21,7 @@ from etc_marl.baselines import AnalyticTrigger, LearnedPolicy
 from etc_marl.compare import HELD_OUT_SEED
 from etc_marl.envs.sb3 import SharedPolicyVecEnv
 from etc_marl.evaluation import evaluate
-from etc_marl.training import DEFAULTS, export_policy
+from etc_marl.training import DEFAULTS, behaviour_clone, export_policy
 
 
 def report(label: str, path: Path, sc, t0: float) -> None:
@@ -34,34 +35,11 @@ def main(scenario: str, eta: float, lam: float) -> None:
     Path("runs").mkdir(exist_ok=True)
     sc = preset(scenario)
     venv = SharedPolicyVecEnv(sc, num_envs=64, action_mode="broadcast", lam=lam, reward_mode="local", w_e=1.0)
-    venv.seed(123)
-    obs = venv.reset()
-    teacher = AnalyticTrigger(eta)
-    teacher.reset(64, sc)
-    xs, ys = [], []
-    for _ in range(3 * (sc.num_slots - 1)):
-        a = teacher(obs.reshape(64, sc.N, -1)).reshape(-1).astype(np.int64)
-        xs.append(obs.copy())
-        ys.append(a)
-        venv.step_async(a)
-        obs, _, _, _ = venv.step_wait()
-    X = torch.as_tensor(np.concatenate(xs))
-    Y = torch.as_tensor(np.concatenate(ys))
-    print(f"{len(X)} samples, teacher's broadcast rate {Y.float().mean().item():.4f}", flush=True)
     kw = {**DEFAULTS, "learning_rate": 5e-5, "ent_coef": 0.0, "n_steps": 64}
     kw["batch_size"] = min(kw["batch_size"], kw["n_steps"] * venv.num_envs)
     model = PPO("MlpPolicy", venv, seed=0, verbose=0, device="cpu", **kw)
-    opt = torch.optim.Adam(model.policy.parameters(), lr=1e-3)
-    for epoch in range(8):
-        for idx in torch.randperm(len(X)).split(4096):
-            loss = -model.policy.get_distribution(X[idx]).log_prob(Y[idx]).mean()
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-        with torch.no_grad():
-            probs = model.policy.get_distribution(X[:20000]).distribution.probs
-            acc = (probs.argmax(-1) == Y[:20000]).float().mean().item()
-        print(f"behaviour cloning epoch {epoch}: loss {loss.item():.4f}, agreement {acc:.4f}", flush=True)
+    stats = behaviour_clone(model, venv, AnalyticTrigger(eta), episodes=3, epochs=8, seed=123)
+    print(f"behaviour cloning of AnalyticTrigger({eta}): {stats}", flush=True)
     meta = {"action_mode": "broadcast", "obs_normalization": "symlog", "lam": lam, "eta_max": venv.core.eta_max,
             "scenario": sc.to_dict(), "seed": 0}
     t0 = time.time()
