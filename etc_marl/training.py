@@ -2,8 +2,10 @@
 
 ``train(...)`` (``etc-marl train``) runs PPO with parameter sharing over the agents and batched episodes,
 with ``torch.set_num_threads(1)`` (2-core machines), TensorBoard logs in ``OUT/tb``, a progress line,
-periodic evaluation on held-out seeds (``OUT/eval.csv``), checkpoints written atomically
-(``OUT/checkpoint.zip`` + ``OUT/state.json``: a ``kill -9`` leaves the last complete one) and ``resume``
+periodic evaluation on validation seeds 900 000 … (``OUT/eval.csv``; not the comparison's held-out block
+1 000 000 …, so that watching training does not select on the seeds results are reported on), checkpoints
+written atomically (``OUT/checkpoint.zip`` + ``OUT/state.json``: a ``kill -9`` leaves the last complete
+one) and ``resume``
 continuing from the checkpoint's step count. At the end the actor is exported to ``OUT/policy.npz`` with
 its sidecar ``OUT/policy.json``, which :class:`etc_marl.baselines.LearnedPolicy` loads without torch.
 
@@ -29,11 +31,11 @@ from pathlib import Path
 import numpy as np
 
 from .baselines.learned import FORMAT, LearnedPolicy
-from .compare import HELD_OUT_SEED
 from .evaluation import evaluate
 from .observation import layout
 from .scenario import Scenario, resolve_scenario
 
+VALIDATION_SEED = 900_000  # the evaluation during training; the comparison's held-out block starts at 1 000 000
 DEFAULTS = {"n_steps": 32, "batch_size": 2048, "n_epochs": 5, "learning_rate": 3e-4, "gamma": 0.99,
             "gae_lambda": 0.95, "ent_coef": 0.0, "clip_range": 0.2}
 
@@ -208,7 +210,7 @@ def train(scenario: Scenario | str | Path = "di-formation", *, action_mode: str 
 
         def _evaluate(self, n: int) -> None:
             p = export_policy(self.model, out / "eval_policy", meta)
-            s = evaluate(LearnedPolicy(p), sc, range(HELD_OUT_SEED, HELD_OUT_SEED + eval_seeds), lam=lam)
+            s = evaluate(LearnedPolicy(p), sc, range(VALIDATION_SEED, VALIDATION_SEED + eval_seeds), lam=lam)
             line = (f"{n},{time.time() - started + prior_wall:.1f},{s.mean['r_com']:.4f},{s.mean['P_T']:.6g},"
                     f"{s.mean['P_tail']:.6g},{s.mean['eps0_T']:.6g},{s.mean['episode_return']:.6g}\n")
             f = out / "eval.csv"
