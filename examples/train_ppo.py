@@ -10,7 +10,7 @@ time are in each policy's sidecar, etc_marl/policies/NAME.json):
   (``examples/schedules/SCENARIO.json``, found by ``etc-marl search-schedule`` over a 3 s horizon scored at
   2 s and 3 s, so that the schedule cannot profit from the end of a 2 s episode); ``*-cloned-ppo``: the
   same, then PPO fine-tuning (critic warm-up first) on the compressed formation cost (``--p-scale``).
-  ``--search`` runs the schedule search again first (resumable; 10–30 min per scenario on 2 cores)
+  ``--search`` runs the schedule search again first (resumable; 16 s and 75 s of computing on 2 cores)
   instead of using the shipped schedule file.
 
 With --ship the results are copied into etc_marl/policies/. Needs the rl extra:
