@@ -16,13 +16,13 @@ leaves P(q, 3 s) seven times above a periodic schedule's (docs/RESULTS.md).
 from __future__ import annotations
 
 import json
-import os
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
+from .atomic import atomic_write
 from .baselines.base import BasePolicy
 from .baselines.simple import Periodic
 from .scenario import Scenario, resolve_scenario
@@ -97,13 +97,14 @@ class OpenLoopSchedule(BasePolicy):
 
 def _windows(P_mean: np.ndarray, ends_slots: Sequence[int], eps0_mean: np.ndarray | None = None) -> np.ndarray:
     """[P(t_e), mean P over the last quarter of [0, t_e](, ‖ε₀(t_e)‖)] for each end slot, from the means at
-    the slot ends [S] (ε₀ when given: scenarios with a reference)."""
+    the slot ends [S] (ε₀ when given: scenarios with a reference): [E, 2 or 3]."""
     out = []
     for k in ends_slots:
         q = max(1, k // 4)
-        out += [P_mean[k - 1], P_mean[k - q:k].mean()]
+        row = [P_mean[k - 1], P_mean[k - q:k].mean()]
         if eps0_mean is not None:
-            out.append(eps0_mean[k - 1])
+            row.append(eps0_mean[k - 1])
+        out.append(row)
     return np.array(out)
 
 
@@ -146,18 +147,11 @@ def search_schedule(scenario: Scenario | str | Path, messages: int, out: str | P
     seeds = [int(s) for s in seeds]
     out = Path(out)
     tracking = sc.reference is not None
-
-    def windows(summary) -> np.ndarray:
-        return _windows(summary.P_mean, ends_slots, summary.eps0_mean if tracking else None)
-
     periods = [int(reference_period)] * len(ends) if isinstance(reference_period, int | np.integer) else [
         int(p) for p in reference_period]
     if len(periods) != len(ends) or min(periods) < 1:
         raise ValueError(f"reference_period: got {reference_period!r}, expected a period >= 1 or one per end "
                          f"({len(ends)})")
-    per_end = len(_windows(np.zeros(S), [S], np.zeros(S) if tracking else None))
-    measured = {p: windows(evaluate(Periodic(p), sc, seeds)) for p in sorted(set(periods))}
-    ref = np.concatenate([measured[p][e * per_end:(e + 1) * per_end] for e, p in enumerate(periods)])
     if init is not None:
         init = [sorted({int(k) for k in sl}) for sl in init]
         if len(init) != N or any(len(sl) != messages or sl[0] < 1 or sl[-1] > S - 1 for sl in init):
@@ -166,9 +160,8 @@ def search_schedule(scenario: Scenario | str | Path, messages: int, out: str | P
               "reference_period": periods[0] if len(set(periods)) == 1 else periods,
               "ends": ends, "seeds": seeds, "init": init}
 
-    def score(slots: list[list[int]]) -> tuple[float, np.ndarray]:
-        v = windows(evaluate(OpenLoopSchedule(slots), sc, seeds))
-        return objective(v / ref), v
+    def windows(summary) -> np.ndarray:  # [E, 2 or 3]
+        return _windows(summary.P_mean, ends_slots, summary.eps0_mean if tracking else None)
 
     state = None
     if resume and out.exists():
@@ -176,6 +169,17 @@ def search_schedule(scenario: Scenario | str | Path, messages: int, out: str | P
         if state.get("config") != config:
             raise ValueError(f"resume {out}: it was searched with another configuration; pass the same "
                              "arguments or another output file")
+        ref = np.array(state["reference"])
+    else:
+        # end e is scored against periodic(periods[e]); each period is evaluated once
+        measured = {p: windows(evaluate(Periodic(p), sc, seeds)) for p in sorted(set(periods))}
+        ref = np.concatenate([measured[p][e] for e, p in enumerate(periods)])
+
+    def score(slots: list[list[int]]) -> tuple[float, float, np.ndarray]:
+        """(objective, worst ratio, the windows' values) of a schedule."""
+        v = windows(evaluate(OpenLoopSchedule(slots), sc, seeds)).ravel()
+        return objective(v / ref), float(np.max(v / ref)), v
+
     if state is None:
         if init is None:
             uniform = sorted({int(round(x)) for x in np.linspace((S - 1) / (messages + 1),
@@ -183,10 +187,10 @@ def search_schedule(scenario: Scenario | str | Path, messages: int, out: str | P
             best = [list(uniform) for _ in range(N)]
         else:
             best = [list(sl) for sl in init]
-        s, v = score(best)
-        state = {"config": config, "schedule": best, "objective": s, "score": float(np.max(v / ref)),
+        s, worst, v = score(best)
+        state = {"config": config, "schedule": best, "objective": s, "score": worst,
                  "values": v.tolist(), "reference": ref.tolist(), "initial_schedule": best,
-                 "initial_objective": s, "initial_score": float(np.max(v / ref)),
+                 "initial_objective": s, "initial_score": worst,
                  "delta_index": 0, "evaluations": 1, "finished": False, "wall_seconds": 0.0}
         _save(out, state)
     started = time.time() - state["wall_seconds"]
@@ -211,12 +215,12 @@ def search_schedule(scenario: Scenario | str | Path, messages: int, out: str | P
                 state["wall_seconds"] = time.time() - started
                 _save(out, state)
                 return state
-            s, v = score(cand)
+            s, worst, v = score(cand)
             state["evaluations"] += 1
             if s < bs:
                 best, bs = cand, s
                 cursor["improved"] = True
-                state.update(schedule=best, objective=s, score=float(np.max(v / ref)), values=v.tolist(),
+                state.update(schedule=best, objective=s, score=worst, values=v.tolist(),
                              wall_seconds=time.time() - started)
                 _save(out, state)
         if progress:
@@ -241,6 +245,4 @@ def objective(ratios: np.ndarray) -> float:
 
 def _save(path: Path, state: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(state, indent=1))
-    os.replace(tmp, path)
+    atomic_write(path, json.dumps(state, indent=1))

@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .atomic import atomic_write
 from .baselines.learned import FORMAT, LearnedPolicy
 from .evaluation import evaluate
 from .observation import layout
@@ -56,15 +57,6 @@ def git_revision() -> str:
                               cwd=Path(__file__).parent).stdout.strip() or "unknown"
     except (OSError, subprocess.SubprocessError):
         return "unknown"
-
-
-def _atomic_write(path: Path, data: bytes | str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    if isinstance(data, str):
-        tmp.write_text(data)
-    else:
-        tmp.write_bytes(data)
-    os.replace(tmp, path)
 
 
 def actor_layers(model) -> tuple[list[tuple[np.ndarray, np.ndarray]], str, np.ndarray | None]:
@@ -101,7 +93,7 @@ def export_policy(model, path: str | Path, meta: dict) -> Path:
     np.savez(tmp, **arrays)
     os.replace(tmp, path)
     side = {"format": FORMAT, "activation": act, "obs_layout": layout(), **meta}
-    _atomic_write(path.with_suffix(".json"), json.dumps(side, indent=2))
+    atomic_write(path.with_suffix(".json"), json.dumps(side, indent=2))
     return path
 
 
@@ -150,8 +142,6 @@ def train(scenario: Scenario | str | Path = "di-formation", *, action_mode: str 
         if isinstance(warm_start, str | Path):
             from .schedule import OpenLoopSchedule
 
-            meta["warm_start"] = {"teacher": str(warm_start), "bc_epochs": int(bc_epochs),
-                                  "critic_warmup": int(critic_warmup)}
             teacher = OpenLoopSchedule.load(warm_start)
             if teacher.scenario_searched is not None and teacher.scenario_searched != sc.to_dict():
                 diff = sorted(k for k in set(sc.to_dict()) | set(teacher.scenario_searched)
@@ -160,9 +150,9 @@ def train(scenario: Scenario | str | Path = "di-formation", *, action_mode: str 
                                  f"(fields {diff} differ): train on the scenario it was searched on (with its "
                                  "horizon: --horizon)")
         else:
-            meta["warm_start"] = {"teacher": repr(warm_start), "bc_epochs": int(bc_epochs),
-                                  "critic_warmup": int(critic_warmup)}
             teacher = warm_start
+        meta["warm_start"] = {"teacher": str(warm_start) if isinstance(warm_start, str | Path) else repr(warm_start),
+                              "bc_epochs": int(bc_epochs), "critic_warmup": int(critic_warmup)}
     started = time.time()
     prior_wall = 0.0
     if resume and ckpt.exists():
@@ -226,7 +216,7 @@ def train(scenario: Scenario | str | Path = "di-formation", *, action_mode: str 
         tmp = out / "checkpoint.tmp.zip"
         m.save(tmp)
         os.replace(tmp, ckpt)
-        _atomic_write(state_file, json.dumps({"num_timesteps": int(m.num_timesteps),
+        atomic_write(state_file, json.dumps({"num_timesteps": int(m.num_timesteps),
                                               "wall_seconds": time.time() - started + prior_wall,
                                               **{k: meta[k] for k in ("action_mode", "lam", "reward_mode",
                                                                       "obs_normalization")}}))

@@ -141,6 +141,6 @@ def test_one_reference_period_per_end(tmp_path):
                           max_evaluations=1)
     r5 = _windows(evaluate(Periodic(5), SC, [0]).P_mean, [30, 40])
     r10 = _windows(evaluate(Periodic(10), SC, [0]).P_mean, [30, 40])
-    assert np.allclose(rec["reference"], [*r5[:2], *r10[2:]], rtol=1e-12)
+    assert np.allclose(rec["reference"], [*r5[0], *r10[1]], rtol=1e-12)  # end 0 vs periodic(5), end 1 vs (10)
     with pytest.raises(ValueError, match="reference_period: got \\[5\\], expected a period >= 1 or one per end"):
         search_schedule(SC, 2, tmp_path / "q.json", reference_period=[5], ends=[0.3, 0.4], seeds=[0])
