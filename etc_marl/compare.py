@@ -110,12 +110,14 @@ def run_compare(scenario: Scenario | str | Path = "di-formation", policies: list
     bar = _Progress(len(grid) + n_random + len(learned), sys.stderr.isatty() if progress is None else progress)
     summaries: list[Summary] = []
 
-    def run(label: str, make: Callable[[], Policy]) -> Summary:
+    def run(label: str, make: Callable[[], Policy], tag: str | None = None) -> Summary:
         key = _key(label, sc, seeds)
         if key in done:
             s = _from_saved(done[key])
+            s.tag = tag or s.tag
         else:
             s = evaluate(make(), sc, seeds)
+            s.tag = tag
             if outdir is not None:
                 with (outdir / "points.jsonl").open("a") as f:
                     f.write(json.dumps(_to_saved(key, s)) + "\n")
@@ -128,8 +130,8 @@ def run_compare(scenario: Scenario | str | Path = "di-formation", policies: list
         # the weights' hash in the key: two policies with the same λ and file name are different points
         path = getattr(pol, "path", None)
         digest = hashlib.sha1(Path(path).read_bytes()).hexdigest()[:12] if path is not None else repr(pol)
-        summaries.append(run(f"learned:{pol.knob}:{getattr(pol, 'tag', '')}:{digest}", lambda pol=pol: pol))
-        summaries[-1].tag = getattr(pol, "tag", None)
+        tag = getattr(pol, "tag", None)
+        summaries.append(run(f"learned:{pol.knob}:{tag or ''}:{digest}", lambda pol=pol: pol, tag))
     if "random" in names:
         # Bernoulli at the per-slot rate each analytic point reached (t = 0 excluded): what timing is worth
         S = sc.num_slots

@@ -41,6 +41,11 @@ ACTION_MODES = ("broadcast", "eta")
 REWARD_MODES = ("team", "local")
 
 
+def _compressed(P: np.ndarray, c: float) -> np.ndarray:
+    """The compressed formation cost c·log(1 + P/c) (module docstring)."""
+    return c * np.log1p(P / c)
+
+
 class FormationBatch:
     """B episodes × N agents: validated actions in, observations/rewards/flags out.
 
@@ -265,7 +270,7 @@ class FormationBatch:
             cost = cost + self.w_e * self.alpha * np.sum(e * e, axis=-1)
         msgs = sim.delivered
         if self.reward_mode == "team":
-            P = sim.P if self.p_scale is None else self.p_scale * np.log1p(sim.P / self.p_scale)
+            P = sim.P if self.p_scale is None else _compressed(sim.P, self.p_scale)
             total = self.w_P * P if np.isscalar(cost) else self.w_P * P + cost.sum(axis=1)
             r = -total * sim.dt - self.lam * np.count_nonzero(msgs, axis=1) / self.N
             return np.broadcast_to(r[:, None], (self.B, self.N)).copy()
@@ -273,8 +278,7 @@ class FormationBatch:
         dev = (sim.q[:, g.edge_i] - sim.q[:, g.edge_j]) - (sim.offsets[g.edge_i] - sim.offsets[g.edge_j])
         Pi = (g.edge_w * np.sum(dev * dev, axis=-1)) @ self._share
         if self.p_scale is not None:
-            c = self.p_scale / self.N
-            Pi = c * np.log1p(Pi / c)
+            Pi = _compressed(Pi, self.p_scale / self.N)
         return -(self.w_P * Pi + cost) * sim.dt - self.lam * msgs / self.N
 
     def agent_infos(self, b: int) -> list[dict]:
