@@ -97,9 +97,13 @@ def export_policy(model, path: str | Path, meta: dict) -> Path:
     return path
 
 
+#: What :func:`train` (and ``etc-marl train``) gives the environment unless told otherwise.
+ENV_DEFAULTS: dict = {"w_e": 1.0}
+
+
 def train(scenario: Scenario | str | Path = "di-formation", *, action_mode: str = "broadcast", lam: float = 0.01,
-          timesteps: int = 200_000, num_envs: int = 64, seed: int = 0, out: str | Path = "runs/ppo",
-          resume: bool = False, reward_mode: str = "team", obs_normalization: str = "symlog",
+          timesteps: int = 600_000, num_envs: int = 64, seed: int = 0, out: str | Path = "runs/ppo",
+          resume: bool = False, reward_mode: str = "local", obs_normalization: str = "symlog",
           eval_every: int | None = None, eval_seeds: int = 10, checkpoint_every: int | None = None,
           progress: bool | None = None, ppo_kwargs: dict | None = None, command: str | None = None,
           env_kwargs: dict | None = None, warm_start=None, bc_epochs: int = 80, critic_warmup: int = 0) -> Path:
@@ -109,6 +113,10 @@ def train(scenario: Scenario | str | Path = "di-formation", *, action_mode: str 
     the actor before PPO starts (``bc_epochs`` epochs; fresh runs only, a resumed run has its weights).
     ``critic_warmup``: with a warm start, the first this-many agent-steps train the critic only (the
     cloned actor frozen), so that PPO's first advantages are not those of an untrained critic.
+    ``env_kwargs`` go to :class:`~etc_marl.envs.sb3.SharedPolicyVecEnv` over :data:`ENV_DEFAULTS`.
+
+    The defaults are ``etc-marl train``'s: local rewards with the shaping term w_e = 1, 600 000 agent-steps
+    (without the shaping, local-reward runs collapsed to *never*: docs/RESULTS.md).
     """
     torch, PPO, BaseCallback = _import_rl()
     from .envs.sb3 import SharedPolicyVecEnv
@@ -120,7 +128,7 @@ def train(scenario: Scenario | str | Path = "di-formation", *, action_mode: str 
     if timesteps < (0 if warm_start is not None else 1):
         raise ValueError(f"timesteps: got {timesteps}, expected a positive number of agent-steps (0 is allowed "
                          "with a warm start: the cloned actor is exported as it is)")
-    env_kwargs = dict(env_kwargs or {})
+    env_kwargs = {**ENV_DEFAULTS, **(env_kwargs or {})}
     venv = SharedPolicyVecEnv(sc, num_envs=num_envs, action_mode=action_mode, lam=lam, reward_mode=reward_mode,
                               obs_normalization=obs_normalization, **env_kwargs)
     ckpt = out / "checkpoint.zip"

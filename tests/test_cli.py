@@ -156,3 +156,19 @@ def test_reproduce_quick_is_resumable(capsys, tmp_path):
 def test_reproduce_bad_experiment(capsys, tmp_path):
     rc, _, err = run(capsys, "reproduce", "--quick", "--out", str(tmp_path), "--only", "nope")
     assert rc == 2 and err.startswith("etc-marl: error: experiment")
+
+
+def test_cli_train_defaults_are_train_defaults():
+    """`etc-marl train` and `etc_marl.training.train` train the same policy when given nothing else."""
+    import inspect
+
+    from etc_marl.cli import _build_parser
+    from etc_marl.training import ENV_DEFAULTS, train
+
+    args = _build_parser().parse_args(["train", "--scenario", "di-formation"])
+    sig = inspect.signature(train).parameters
+    for cli_name, py_name in (("action_mode", "action_mode"), ("lam", "lam"), ("timesteps", "timesteps"),
+                              ("num_envs", "num_envs"), ("seed", "seed"), ("reward_mode", "reward_mode"),
+                              ("bc_epochs", "bc_epochs"), ("critic_warmup", "critic_warmup")):
+        assert getattr(args, cli_name) == sig[py_name].default, cli_name
+    assert args.w_e == ENV_DEFAULTS["w_e"]

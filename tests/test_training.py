@@ -187,11 +187,12 @@ def test_compare_cache_tells_apart_policies_with_the_same_lambda_and_name(traine
         (tmp_path / d).mkdir()
         shutil.copy(path, tmp_path / d / "policy.npz")
         shutil.copy(path.with_suffix(".json"), tmp_path / d / "policy.json")
-    with np.load(tmp_path / "b" / "policy.npz") as z:
-        arrays = {k: z[k] for k in z.files}
-    last = max(int(k[1:]) for k in arrays if k.startswith("b"))
-    arrays[f"b{last}"] = np.array([-50.0, 50.0], dtype=arrays[f"b{last}"].dtype)  # always broadcast
-    np.savez(tmp_path / "b" / "policy.npz", **arrays)
+    for d, bias in (("a", [50.0, -50.0]), ("b", [-50.0, 50.0])):  # never / always broadcast
+        with np.load(tmp_path / d / "policy.npz") as z:
+            arrays = {k: z[k] for k in z.files}
+        last = max(int(k[1:]) for k in arrays if k.startswith("b"))
+        arrays[f"b{last}"] = np.array(bias, dtype=arrays[f"b{last}"].dtype)
+        np.savez(tmp_path / d / "policy.npz", **arrays)
     out = tmp_path / "cmp"
     a, _ = run_compare(SC, policies=["learned"], num_seeds=2, learned=[LearnedPolicy(tmp_path / "a" / "policy.npz")],
                        out=out, progress=False)
