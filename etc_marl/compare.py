@@ -227,12 +227,10 @@ def write_outputs(summaries: list[Summary], dom: list[list[int]], scenario: Scen
 
 
 def plot_front(summaries: list[Summary], scenario: Scenario, path: Path) -> None:
-    import matplotlib
+    from .plots import _figure, _finish
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig = _figure((11, 4.2))
+    axes = fig.subplots(1, 2)
     markers = {"analytic": "o", "periodic": "s", "static": "^", "random": "x", "learned": "*"}
     for ax, key, title in ((axes[0], "P_T", "P(q,T)"), (axes[1], "P_tail", "P_tail (mean of P over the last quarter)")):
         for name in markers:
@@ -249,18 +247,14 @@ def plot_front(summaries: list[Summary], scenario: Scenario, path: Path) -> None
         ax.grid(True, which="both", alpha=0.3)
     axes[0].legend()
     fig.suptitle(f"{scenario.name}: messages vs formation error, mean over {summaries[0].n} held-out seeds")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _finish(fig, path, 110)
 
 
 def plot_P_t(summaries: list[Summary], scenario: Scenario, path: Path) -> None:
-    import matplotlib
+    from .plots import _figure, _finish
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig = _figure((7, 4))
+    ax = fig.subplots()
     t = (np.arange(scenario.num_slots) + 1) * scenario.dt
     for name in ("analytic", "periodic", "static", "learned"):
         pts = [s for s in summaries if s.policy == name and s.P_mean is not None]
@@ -276,9 +270,7 @@ def plot_P_t(summaries: list[Summary], scenario: Scenario, path: Path) -> None:
     ax.legend(fontsize=8)
     ax.grid(True, which="both", alpha=0.3)
     ax.set_title(f"{scenario.name}: P(q,t) at a similar message budget")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _finish(fig, path, 110)
 
 
 def plot_raster(summaries: list[Summary], scenario: Scenario, path: Path) -> None:

@@ -43,6 +43,14 @@ def _save(fig: Figure, path: str | Path, dpi: int) -> None:
     fig.savefig(path, dpi=dpi)
 
 
+def _finish(fig: Figure, path: str | Path | None, dpi: int) -> Figure:
+    """Lay the figure out and save it to ``path`` when one is given."""
+    fig.tight_layout()
+    if path is not None:
+        _save(fig, path, dpi)
+    return fig
+
+
 def targets_at(roll, b: int = 0, k: int = -1) -> np.ndarray:
     """Targets q_i* [N, n] of episode ``b`` at position sample ``k`` of ``roll.q`` (default: t = T)."""
     sc = roll.scenario
@@ -141,10 +149,7 @@ def plot_episodes(rolls: Sequence, path: str | Path | None = None, *, b: int = 0
         title = titles[c] if titles is not None else _episode_title(roll, b)
         axes[0, c].set_title(title, fontsize=8)
         axes[1, c].set_title("communication events", fontsize=8)
-    fig.tight_layout()
-    if path is not None:
-        _save(fig, path, dpi)
-    return fig
+    return _finish(fig, path, dpi)
 
 
 def plot_episode(roll, path: str | Path | None = None, *, b: int = 0, title: str | None = None, dpi: int = 110):
@@ -206,10 +211,7 @@ def plot_grid_curves(rows: Sequence[Mapping], metrics: Sequence[tuple[str, str]]
     axes[0, -1].legend(fontsize=7, loc="best")
     if title:
         fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
-    if path is not None:
-        _save(fig, path, dpi)
-    return fig
+    return _finish(fig, path, dpi)
 
 
 def plot_scatter(rows: Sequence[Mapping], xcol: str, ycol: str, path: str | Path | None = None, *,
@@ -234,7 +236,4 @@ def plot_scatter(rows: Sequence[Mapping], xcol: str, ycol: str, path: str | Path
     ax.legend(fontsize=7)
     if title:
         ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    if path is not None:
-        _save(fig, path, dpi)
-    return fig
+    return _finish(fig, path, dpi)
