@@ -42,6 +42,7 @@ depend only on its seed, so a batch equals B single episodes bit for bit.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -637,6 +638,52 @@ class BatchSimulator:
         return StepResult(
             float(self.slots.max() * self.dt), self.P, self.eps0, self.delivered.sum(axis=1), self.diverged
         )
+
+    # -- branching: a lookahead from the episodes' current state ----------------------------------------
+    #: Every array whose rows are the episodes' state, mission or outputs ([B, …]): what copy_episodes copies.
+    #: Per-episode state added to the simulator must be listed here (tests/test_copy_episodes.py checks that
+    #: every [B, …] array attribute is listed or in _NOT_EPISODE_STATE).
+    _EPISODE_ARRAYS = (
+        "X", "theta_msg", "q1s0", "slots", "messages", "last_broadcast", "diverged", "delivered",
+        "P", "eps0", "gbar", "sbar", "sides", "_ctc",
+        "_q0", "_qd0", "_offsets", "_theta_true", "_num_slots", "_mismatch", "_scenario_dmax", "dmax",
+        "_d", "_d_pos", "_d_keys", "_d_start", "_d_state", "_started",
+    )  # fmt: skip
+    #: [B, …] arrays that are not an episode's state: constants and scratch.
+    _NOT_EPISODE_STATE = ("_arange", "_zero_dbuf", "_d_pos_zero")
+
+    def copy_episodes(
+        self, dst: Sequence[int] | np.ndarray, source: BatchSimulator, src: Sequence[int] | np.ndarray
+    ) -> None:
+        """Episodes ``dst`` [k] become exact copies of ``source``'s episodes ``src`` [k] — state, clock, mission,
+        seed, perturbation stream and outputs — so that stepping them with the same decisions gives the same
+        bits as stepping the originals. ``source`` may be this simulator; it must run the same system
+        (:func:`check_same_system`). A lookahead (a teacher that tries "broadcast now" against "not now")
+        branches the running episodes into a second simulator this way."""
+        dst = np.asarray(dst, dtype=np.int64).reshape(-1)
+        src = np.asarray(src, dtype=np.int64).reshape(-1)
+        if dst.size != src.size:
+            raise ValueError(f"dst: got {dst.size} episodes, expected one per src episode ({src.size})")
+        for name, idx, B in (("dst", dst, self.B), ("src", src, source.B)):
+            if idx.size and (idx.min() < 0 or idx.max() >= B):
+                raise ValueError(f"{name}: got {idx.tolist()[:8]}, expected episode indices in [0, {B})")
+        if source is not self:
+            check_same_system(self._system, source._system, "source")
+        if not source._started[src].all():
+            raise RuntimeError("src: an episode to copy was never reset")
+        for name in self._EPISODE_ARRAYS:
+            getattr(self, name)[dst] = getattr(source, name)[src]
+        graphs = self.graphs.put(dst, Graphs(*(a[src] for a in source.graphs)))
+        if graphs is not self.graphs:
+            self.graphs = graphs
+            self._k_graphs = tuple(graphs)
+        for d, s in zip(dst.tolist(), src.tolist(), strict=True):
+            self._scenarios[d] = source._scenarios[s]
+            self.seeds[d] = source.seeds[s]
+            self._rngs[d] = None if source._rngs[s] is None else copy.deepcopy(source._rngs[s])
+        self._uniform = _UNKNOWN
+        self._all_started = bool(self._started.all())
+        self._perturbed = bool(self.dmax.any())
 
     # -- Theorem 1 -------------------------------------------------------------------------------------
     def trigger(self, eta: np.ndarray | float | None = None) -> np.ndarray:
