@@ -21,6 +21,7 @@ import numpy as np
 from etc_marl.analysis.metrics import EpisodeRecord
 from etc_marl.baselines.base import Policy
 from etc_marl.baselines.spec import policy_from_spec
+from etc_marl.baselines.teacher import bind_privileged
 from etc_marl.core.metrics import event_times, p_tail, r_com, r_com_excl_t0
 from etc_marl.core.simulator import episode_seeds
 from etc_marl.envs.core import FormationBatch
@@ -133,6 +134,7 @@ def run_episodes(
     bc = np.zeros((S, B, sim.N), dtype=np.bool_)
     q = np.empty((S + 1 if keep_positions else 0, B, sim.N, sim.n))
     ret = np.zeros(B)
+    bind_privileged(pol, sim)
     pol.reset(B, sc, seed_list[0])
     obs = core.reset(seed_list)
     if keep_positions:

@@ -86,6 +86,7 @@ from etc_marl.baselines import (
     StaticThreshold,
 )
 from etc_marl.baselines.base import Policy
+from etc_marl.baselines.teacher import bind_privileged
 from etc_marl.core.metrics import p_tail, r_com, r_com_excl_t0
 from etc_marl.core.observation import local_observations
 from etc_marl.core.simulator import SHARED_FIELDS, BatchSimulator
@@ -260,6 +261,7 @@ def _run_batch(policy: Policy, scenarios: list[Scenario], seeds: list[int]) -> l
     P = np.full((int(S.max()), B), math.nan)  # [S_max, B] P(q,t) at the slot ends, NaN past an episode's T
     eps0 = np.full_like(P, math.nan)
     messages = np.zeros(B, dtype=np.int64)
+    bind_privileged(policy, sim)
     policy.reset(B, scenarios[0], seeds[0])
     sim.reset(seeds)
     for k in range(P.shape[0]):
