@@ -48,9 +48,19 @@ __all__ = [
     "DEFAULT_POLICIES",
     "HELD_OUT_SEED",
     "POLICY_NAMES",
+    "SWEPT",
+    "cached_point",
+    "csv_text",
+    "check_policies",
+    "distinct_rates",
+    "eta_sweep",
+    "knob_grid",
+    "learned_label",
     "learned_tags",
+    "open_points",
     "policy_grid",
     "records_json",
+    "row_start",
     "run_compare",
     "table",
     "write_outputs",
@@ -71,31 +81,52 @@ ETA_FACTORS = (0.0, 0.1, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0, 8.0)
 RANDOM_DIGITS = 6
 
 
+def eta_sweep(base: float) -> list[float]:
+    """η values swept for the analytic trigger: the :data:`ETA_FACTORS` multiples of ``base``."""
+    return sorted({round(f * base, 10) for f in ETA_FACTORS})
+
+
 def eta_grid(scenario: Scenario) -> list[float]:
     """η values swept for the analytic trigger: multiples of the scenario's η (of 1 when it is 0)."""
-    base = scenario.trigger.eta if scenario.trigger.eta > 0 else 1.0
-    return sorted({round(f * base, 10) for f in ETA_FACTORS})
+    return eta_sweep(scenario.trigger.eta if scenario.trigger.eta > 0 else 1.0)
+
+
+#: the policies swept over a knob, each built from its knob value; random and learned points come later
+SWEPT: dict[str, Callable[[float], Policy]] = {
+    "analytic": AnalyticTrigger,
+    "periodic": Periodic,
+    "static": StaticThreshold,
+    "dynamic": DynamicTrigger,
+    "relative": RelativeThreshold,
+}
+
+
+def check_policies(names: Sequence[str]) -> list[str]:
+    """``names`` as a list, each one of :data:`POLICY_NAMES` (else a ValueError naming it)."""
+    for n in names:
+        if n not in POLICY_NAMES:
+            raise ValueError(f"policies: got {n!r}, expected names from {POLICY_NAMES}")
+    return list(names)
+
+
+def knob_grid(
+    names: Sequence[str], etas: Sequence[float], periods: Sequence[int]
+) -> list[tuple[str, Callable[[], Policy]]]:
+    """(label, factory) per point of each named policy's knob sweep, in the order named: the analytic
+    trigger over ``etas``, periodic over ``periods``, the others over their fixed grids (:data:`SIGMAS`,
+    :data:`THETAS`, :data:`RELATIVE_SIGMAS`). The preset and the family comparisons share it."""
+    knobs = {"analytic": etas, "periodic": periods, "static": SIGMAS, "dynamic": THETAS, "relative": RELATIVE_SIGMAS}
+    grid: list[tuple[str, Callable[[], Policy]]] = []
+    for name in check_policies(names):
+        if name in SWEPT:
+            make = SWEPT[name]
+            grid += [(f"{name}:{v:g}", lambda v=v, make=make: make(v)) for v in knobs[name]]
+    return grid
 
 
 def policy_grid(names: list[str], scenario: Scenario) -> list[tuple[str, Callable[[], Policy]]]:
     """(label, factory) per point of the knob sweeps; random and learned points are added by run_compare."""
-    grid: list[tuple[str, Callable[[], Policy]]] = []
-    for name in names:
-        if name == "analytic":
-            grid += [(f"analytic:{e:g}", lambda e=e: AnalyticTrigger(e)) for e in eta_grid(scenario)]
-        elif name == "periodic":
-            grid += [(f"periodic:{k}", lambda k=k: Periodic(k)) for k in PERIODS if k < scenario.num_slots]
-        elif name == "static":
-            grid += [(f"static:{s:g}", lambda s=s: StaticThreshold(s)) for s in SIGMAS]
-        elif name == "dynamic":
-            grid += [(f"dynamic:{t:g}", lambda t=t: DynamicTrigger(t)) for t in THETAS]
-        elif name == "relative":
-            grid += [(f"relative:{s:g}", lambda s=s: RelativeThreshold(s)) for s in RELATIVE_SIGMAS]
-        elif name in ("random", "learned"):
-            continue
-        else:
-            raise ValueError(f"policies: got {name!r}, expected names from {POLICY_NAMES}")
-    return grid
+    return knob_grid(names, eta_grid(scenario), [k for k in PERIODS if k < scenario.num_slots])
 
 
 def learned_tags(policies: Sequence[Policy]) -> list[str]:
@@ -122,6 +153,52 @@ def learned_tags(policies: Sequence[Policy]) -> list[str]:
         seen[t] = seen.get(t, 0) + 1
         out.append(t if tags.count(t) == 1 else f"{t}#{seen[t]}")
     return out
+
+
+def learned_label(pol: Policy, tag: str) -> str:
+    """A learned point's label in the resume file: λ, tag and the weights' hash, so that two policies with the
+    same λ and file name are different points."""
+    path = getattr(pol, "path", None)
+    digest = hashlib.sha1(Path(path).read_bytes()).hexdigest()[:12] if path is not None else repr(pol)
+    return f"learned:{pol.knob}:{tag}:{digest}"
+
+
+def distinct_rates(rates: Sequence[float]) -> list[float]:
+    """The random points' per-slot rates: each finite rate rounded to :data:`RANDOM_DIGITS`, once, in order
+    (two analytic points at the same rate give one random point, not two copies of it)."""
+    out: list[float] = []
+    for p in rates:
+        if np.isfinite(p) and round(p, RANDOM_DIGITS) not in out:
+            out.append(round(p, RANDOM_DIGITS))
+    return out
+
+
+def open_points(
+    outdir: Path | None, resume: bool, log: TextIO | None, total: int, title: str, progress: bool | None
+) -> tuple[PointCache, Progress]:
+    """The resume file ``outdir/points.jsonl`` (none without ``outdir``) and the progress bar of a comparison
+    of ``total`` points (``progress``: None a bar on a terminal and lines elsewhere, True the bar, False off)."""
+    cache = PointCache(
+        None if outdir is None else outdir / "points.jsonl", resume=resume, log=sys.stderr if log is None else log
+    )
+    mode = {None: None, True: "bar", False: "off"}[progress]
+    return cache, Progress(total, title, mode=mode, file=log)
+
+
+def cached_point(
+    cache: PointCache, bar: Progress, key: str, label: str, run: Callable[[], Summary], tag: str | None = None
+) -> Summary:
+    """A point's summary: from the resume file under ``key``, else ``run()``'s, tagged and stored; one step of
+    the bar."""
+    s = cache.get(key)
+    cached = s is not None
+    if s is None:
+        s = run()
+        s.tag = tag
+        cache.put(key, s)
+    s.tag = tag or s.tag
+    bar.step(label, cached=cached)
+    return s
 
 
 def _key(label: str, scenario: Scenario, seeds: list[int]) -> str:
@@ -154,54 +231,36 @@ def run_compare(
     from etc_marl.analysis.plots import check_format
 
     sc = resolve_scenario(scenario)
-    names = list(policies or DEFAULT_POLICIES)
-    for n in names:
-        if n not in POLICY_NAMES:
-            raise ValueError(f"policies: got {n!r}, expected names from {POLICY_NAMES}")
+    names = check_policies(policies or DEFAULT_POLICIES)
     if num_seeds < 1:
         raise ValueError(f"seeds: got {num_seeds}, expected at least 1")
     check_format(fmt, dpi)
     seeds = list(range(int(first_seed), int(first_seed) + num_seeds))
     outdir = Path(out) if out is not None else None
-    cache = PointCache(
-        None if outdir is None else outdir / "points.jsonl", resume=resume, log=sys.stderr if log is None else log
-    )
     grid = policy_grid(names, sc)
     learned = list(learned or [])
     tags = learned_tags(learned)
     n_random = len([g for g in grid if g[0].startswith("analytic")]) if "random" in names else 0
-    mode = {None: None, True: "bar", False: "off"}[progress]
-    bar = Progress(len(grid) + n_random + len(learned), f"compare {sc.name}", mode=mode, file=log)
+    cache, bar = open_points(outdir, resume, log, len(grid) + n_random + len(learned), f"compare {sc.name}", progress)
     summaries: list[Summary] = []
 
     def point(label: str, make: Callable[[], Policy], tag: str | None = None) -> Summary:
-        key = _key(label, sc, seeds)
-        s = cache.get(key)
-        cached = s is not None
-        if s is None:
-            s = evaluate(make(), sc, seeds)
-            s.tag = tag
-            cache.put(key, s)
-        s.tag = tag or s.tag
-        bar.step(label, cached=cached)
-        return s
+        return cached_point(cache, bar, _key(label, sc, seeds), label, lambda: evaluate(make(), sc, seeds), tag)
 
     for label, make in grid:
         summaries.append(point(label, make))
     for pol, tag in zip(learned, tags, strict=True):
-        # the weights' hash in the key: two policies with the same λ and file name are different points
-        path = getattr(pol, "path", None)
-        digest = hashlib.sha1(Path(path).read_bytes()).hexdigest()[:12] if path is not None else repr(pol)
-        summaries.append(point(f"learned:{pol.knob}:{tag}:{digest}", lambda pol=pol: pol, tag))
+        summaries.append(point(learned_label(pol, tag), lambda pol=pol: pol, tag))
     if "random" in names:
-        # Bernoulli at the per-slot rate each analytic point reached (t = 0 excluded): what timing is worth.
-        # Two analytic points at the same rate give one random point, not two copies of it.
+        # Bernoulli at the per-slot rate each analytic point reached (t = 0 excluded): what timing is worth
         S = sc.num_slots
-        rates = []
-        for s in [x for x in summaries if x.policy == "analytic"]:
-            p = float(np.clip(s.mean["r_com_excl_t0"] * S / (100.0 * (S - 1)), 0.0, 1.0))
-            if np.isfinite(p) and round(p, RANDOM_DIGITS) not in rates:
-                rates.append(round(p, RANDOM_DIGITS))
+        rates = distinct_rates(
+            [
+                float(np.clip(s.mean["r_com_excl_t0"] * S / (100.0 * (S - 1)), 0.0, 1.0))
+                for s in summaries
+                if s.policy == "analytic"
+            ]
+        )
         bar.set_total(bar.total - (n_random - len(rates)))
         for p in rates:
             summaries.append(point(f"random:{p!r}", lambda p=p: RandomRate(p)))
@@ -225,6 +284,18 @@ KNOBS = {
     "random": "the broadcast probability per slot",
     "learned": "[k]: the policy listed below the table",
 }
+
+
+def row_start(s: Summary, notes: list[str]) -> str:
+    """A table row's first columns: policy, knob and n (n_ok/n when some episodes diverged). A tagged (learned)
+    point's knob is λ and its file tells it apart: the knob column says [k] and the k-th note, appended to
+    ``notes``, names it (listed below the table)."""
+    knob = "" if s.knob is None else f"{s.knob:g}"
+    if s.tag:
+        notes.append(f"{s.label}, λ = {s.knob:g}" if s.knob is not None else s.label)
+        knob = f"[{len(notes)}]"
+    n = f"{s.n_ok}" if not s.diverged else f"{s.n_ok}/{s.n}"
+    return f"{s.policy:<10s} {knob:>9s} {n:>7s}"
 
 
 def _footer(summaries: list[Summary], tracking: bool) -> list[str]:
@@ -257,13 +328,8 @@ def table(summaries: list[Summary], dom: list[list[int]], scenario: Scenario) ->
     notes = []
     for s, d in zip(summaries, dom, strict=True):
         m, c = s.mean, s.ci95
-        knob = "" if s.knob is None else f"{s.knob:g}"
-        if s.tag:  # a learned policy: its knob is λ; the file tells it apart (listed below the table)
-            notes.append(f"{s.label}, λ = {s.knob:g}" if s.knob is not None else s.label)
-            knob = f"[{len(notes)}]"
-        n = f"{s.n_ok}" if not s.diverged else f"{s.n_ok}/{s.n}"
         line = (
-            f"{s.policy:<10s} {knob:>9s} {n:>7s} {m['r_com']:7.2f} ± {c['r_com']:5.2f} "
+            f"{row_start(s, notes)} {m['r_com']:7.2f} ± {c['r_com']:5.2f} "
             f"{m['P_T']:10.3e} ± {c['P_T']:7.1e} {m['P_tail']:10.3e} ± {c['P_tail']:7.1e}"
         )
         if tracking:
@@ -291,7 +357,7 @@ def records_json(summaries: list[Summary], dom: list[list[int]], scenario: Scena
     return {"scenario": scenario.name, "seeds": seeds, "front_keys": list(front_keys(scenario)), "records": recs}
 
 
-def _csv_text(header: list[str], rows: list[list]) -> str:
+def csv_text(header: list[str], rows: list[list]) -> str:
     buf = io.StringIO(newline="")
     w = csv.writer(buf)
     w.writerow(header)
@@ -324,11 +390,11 @@ def write_outputs(
     rows = data["records"]
     cols = [k for k in rows[0] if k != "dominated_by"] + ["dominated_by"] if rows else []
     atomic_write(
-        written[1], _csv_text(cols, [[";".join(r[k]) if k == "dominated_by" else r[k] for k in cols] for r in rows])
+        written[1], csv_text(cols, [[";".join(r[k]) if k == "dominated_by" else r[k] for k in cols] for r in rows])
     )
     atomic_write(
         written[2],
-        _csv_text(
+        csv_text(
             RECORD_COLUMNS, [[s.label, s.policy, s.knob, *r.scalars().values()] for s in summaries for r in s.records]
         ),
     )

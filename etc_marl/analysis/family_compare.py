@@ -44,14 +44,11 @@ preset comparison runs its seeds, so it gives the preset path's numbers.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import hashlib
-import io
 import json
 import math
 import os
-import sys
 import textwrap
 import tomllib
 from collections import Counter
@@ -63,28 +60,22 @@ from typing import TextIO
 import numpy as np
 from scipy import stats
 
-from etc_marl.analysis.cache import PointCache
 from etc_marl.analysis.compare import (
-    ETA_FACTORS,
     POLICY_NAMES,
-    RANDOM_DIGITS,
-    RELATIVE_SIGMAS,
-    SIGMAS,
-    THETAS,
+    cached_point,
+    check_policies,
+    csv_text,
+    distinct_rates,
+    eta_sweep,
+    knob_grid,
+    learned_label,
     learned_tags,
+    open_points,
+    row_start,
 )
 from etc_marl.analysis.evaluation import Summary, summarize
 from etc_marl.analysis.metrics import EpisodeRecord
-from etc_marl.analysis.progress import Progress
-from etc_marl.baselines import (
-    Always,
-    AnalyticTrigger,
-    DynamicTrigger,
-    Periodic,
-    RandomRate,
-    RelativeThreshold,
-    StaticThreshold,
-)
+from etc_marl.baselines import Always, RandomRate
 from etc_marl.baselines.base import Policy
 from etc_marl.core.metrics import p_tail, r_com, r_com_excl_t0
 from etc_marl.core.observation import local_observations
@@ -294,25 +285,11 @@ def family_grid(names: Sequence[str], scenarios: Sequence[Scenario]) -> list[tup
     as :func:`etc_marl.analysis.compare.policy_grid` sweeps them — η around the draws' median η, the
     :data:`FAMILY_PERIODS` shorter than the shortest draw (period 1 is "always"); random and learned points
     come later."""
-    for n in names:
-        if n not in POLICY_NAMES:
-            raise ValueError(f"policies: got {n!r}, expected names from {POLICY_NAMES}")
+    check_policies(names)
     base = float(np.median([sc.trigger.eta for sc in scenarios])) or 1.0
     min_slots = min(sc.num_slots for sc in scenarios)
-    grid: list[tuple[str, Callable[[], Policy]]] = [("always", Always)]
-    for name in names:
-        if name == "analytic":
-            etas = sorted({round(f * base, 10) for f in ETA_FACTORS})
-            grid += [(f"analytic:{e:g}", lambda e=e: AnalyticTrigger(e)) for e in etas]
-        elif name == "periodic":
-            grid += [(f"periodic:{k}", lambda k=k: Periodic(k)) for k in FAMILY_PERIODS if k < min_slots]
-        elif name == "static":
-            grid += [(f"static:{s:g}", lambda s=s: StaticThreshold(s)) for s in SIGMAS]
-        elif name == "dynamic":
-            grid += [(f"dynamic:{t:g}", lambda t=t: DynamicTrigger(t)) for t in THETAS]
-        elif name == "relative":
-            grid += [(f"relative:{s:g}", lambda s=s: RelativeThreshold(s)) for s in RELATIVE_SIGMAS]
-    return grid
+    periods = [k for k in FAMILY_PERIODS if k < min_slots]
+    return [("always", Always), *knob_grid(names, eta_sweep(base), periods)]
 
 
 def _slot_rate(s: Summary, scenarios: Sequence[Scenario]) -> float:
@@ -584,10 +561,7 @@ def run_family_compare(
     from etc_marl.analysis.plots import check_format
 
     fam = as_family(family_spec)
-    names = [n for n in (policies or POLICY_NAMES)]
-    for n in names:
-        if n not in POLICY_NAMES:
-            raise ValueError(f"policies: got {n!r}, expected names from {POLICY_NAMES}")
+    names = check_policies(policies or POLICY_NAMES)
     seeds = draw_seeds(num_draws, first_seed)
     check_format(fmt, dpi)
     if batch not in BATCH_MODES:
@@ -597,43 +571,29 @@ def run_family_compare(
     if outdir is not None:
         outdir.mkdir(parents=True, exist_ok=True)
         draws = [_draw_row(k, s, sc) for k, (s, sc) in enumerate(zip(seeds, scenarios, strict=True))]
-        atomic_write(outdir / "draws.csv", _csv_text(list(draws[0]), [list(r.values()) for r in draws]))
-    cache = PointCache(
-        None if outdir is None else outdir / "points.jsonl", resume=resume, log=sys.stderr if log is None else log
-    )
+        atomic_write(outdir / "draws.csv", csv_text(list(draws[0]), [list(r.values()) for r in draws]))
     digest = _family_hash(fam, seeds)
     grid = family_grid(names, scenarios)
     learned = list(learned or []) if "learned" in names else []
     tags = learned_tags(learned)
     n_random = len([g for g in grid if g[0].startswith("analytic")]) if "random" in names else 0
-    mode = {None: None, True: "bar", False: "off"}[progress]
-    bar = Progress(len(grid) + n_random + len(learned), f"compare {fam.name}", mode=mode, file=log)
+    cache, bar = open_points(outdir, resume, log, len(grid) + n_random + len(learned), f"compare {fam.name}", progress)
+
+    def run(make: Callable[[], Policy]) -> Summary:
+        pol = make()
+        s = summarize(run_draws(pol, scenarios, seeds, batch=batch), pol.name, pol.knob, fam.name)
+        s.action_mode = pol.action_mode
+        return s
 
     def point(label: str, make: Callable[[], Policy], tag: str | None = None) -> Summary:
-        key = f"{label}@{digest}"
-        s = cache.get(key)
-        cached = s is not None
-        if s is None:
-            pol = make()
-            s = summarize(run_draws(pol, scenarios, seeds, batch=batch), pol.name, pol.knob, fam.name)
-            s.action_mode = pol.action_mode
-            s.tag = tag
-            cache.put(key, s)
-        bar.step(label, cached=cached)
-        return s
+        return cached_point(cache, bar, f"{label}@{digest}", label, lambda: run(make), tag)
 
     summaries = [point(label, make) for label, make in grid]
     for pol, tag in zip(learned, tags, strict=True):
-        path = getattr(pol, "path", None)
-        h = hashlib.sha1(Path(path).read_bytes()).hexdigest()[:12] if path is not None else repr(pol)
-        summaries.append(point(f"learned:{pol.knob}:{tag}:{h}", lambda pol=pol: pol, tag))
+        summaries.append(point(learned_label(pol, tag), lambda pol=pol: pol, tag))
     if "random" in names:
         # Bernoulli at the mean per-slot rate each analytic point reached over the draws (t = 0 excluded)
-        rates: list[float] = []
-        for s in [x for x in summaries if x.policy == "analytic"]:
-            p = _slot_rate(s, scenarios)
-            if np.isfinite(p) and round(p, RANDOM_DIGITS) not in rates:
-                rates.append(round(p, RANDOM_DIGITS))
+        rates = distinct_rates([_slot_rate(s, scenarios) for s in summaries if s.policy == "analytic"])
         bar.set_total(bar.total - (n_random - len(rates)))
         summaries += [point(f"random:{p!r}", lambda p=p: RandomRate(p)) for p in rates]
     keys = error_keys(scenarios)
@@ -680,13 +640,8 @@ def table(result: FamilyComparison) -> str:
     lines = [head, "-" * len(head)]
     notes = []
     for s, r in zip(result.summaries, result.rows, strict=True):
-        knob = "" if s.knob is None else f"{s.knob:g}"
-        if s.tag:
-            notes.append(f"{s.label}, λ = {s.knob:g}" if s.knob is not None else s.label)
-            knob = f"[{len(notes)}]"
-        n = f"{s.n_ok}" if not s.diverged else f"{s.n_ok}/{s.n}"
         line = (
-            f"{s.policy:<10s} {knob:>9s} {n:>7s} {r['r_com']:7.2f} ± {r['r_com_ci95']:5.2f} "
+            f"{row_start(s, notes)} {r['r_com']:7.2f} ± {r['r_com_ci95']:5.2f} "
             f"{_ratio(r, 'P_T'):>24s} {_ratio(r, 'P_tail'):>24s}  {_verdict(r, 'cheapest_baseline'):<30s} "
             f"{_verdict(r, 'periodic'):<20s}"
         )
@@ -729,14 +684,6 @@ def records_json(result: FamilyComparison) -> dict:
         "error_keys": list(result.keys),
         "records": result.rows,
     }
-
-
-def _csv_text(header: list[str], rows: list[list]) -> str:
-    buf = io.StringIO(newline="")
-    w = csv.writer(buf)
-    w.writerow(header)
-    w.writerows(rows)
-    return buf.getvalue()
 
 
 def per_draw_rows(result: FamilyComparison) -> list[dict]:
@@ -782,12 +729,12 @@ def write_outputs(result: FamilyComparison, outdir: Path, *, fmt: str = "png", d
     data = records_json(result)
     written = [outdir / n for n in ("draws.csv", "summary.json", "summary.csv", "records.csv")]
     draws = result.draws()
-    atomic_write(written[0], _csv_text(list(draws[0]), [list(r.values()) for r in draws]))
+    atomic_write(written[0], csv_text(list(draws[0]), [list(r.values()) for r in draws]))
     atomic_write(written[1], json.dumps(_finite_or_none(data), indent=2))
     rows = data["records"]
-    atomic_write(written[2], _csv_text(list(rows[0]), [list(r.values()) for r in rows]))
+    atomic_write(written[2], csv_text(list(rows[0]), [list(r.values()) for r in rows]))
     per_draw = per_draw_rows(result)
-    atomic_write(written[3], _csv_text(list(per_draw[0]), [list(r.values()) for r in per_draw]))
+    atomic_write(written[3], csv_text(list(per_draw[0]), [list(r.values()) for r in per_draw]))
     figs = [outdir / f"{name}.{fmt}" for name in ("family_front", "family_savings")]
     family_plots.plot_family_front(result, figs[0], dpi=dpi)
     family_plots.plot_family_savings(result, figs[1], dpi=dpi)
