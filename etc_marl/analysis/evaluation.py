@@ -15,6 +15,7 @@ import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy import stats
@@ -99,21 +100,18 @@ def evaluate(
     policy: Policy,
     scenario: Scenario | str | Path,
     seeds: Sequence[int],
-    *,
-    w_P: float = 1.0,
-    w_eps: float = 1.0,
-    lam: float = 0.01,
-    obs_normalization: str = "symlog",
-    eta_max: float | None = None,
+    **env_options: Any,
 ) -> Summary:
-    """Run ``policy`` for one episode per seed on the batched simulator (all seeds at once) and summarise."""
+    """Run ``policy`` for one episode per seed on the batched simulator (all seeds at once) and summarise.
+
+    ``env_options``: the environment's reward weights, observation normalisation and η bound, the keyword
+    arguments of :func:`~etc_marl.analysis.episodes.run_episodes` (``w_P``, ``w_eps``, ``lam``,
+    ``obs_normalization``, ``eta_max``; its defaults)."""
     sc = resolve_scenario(scenario)
     seeds = [int(s) for s in seeds]
     if not seeds:
         raise ValueError("seeds: got an empty list, expected at least one seed")
-    ep = run_episodes(
-        policy, sc, seeds, w_P=w_P, w_eps=w_eps, lam=lam, obs_normalization=obs_normalization, eta_max=eta_max
-    )
+    ep = run_episodes(policy, sc, seeds, **env_options)
     out = summarize(ep.records(), ep.policy, policy.knob, sc.name)
     out.action_mode = policy.action_mode
     ok = ~ep.diverged

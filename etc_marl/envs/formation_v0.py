@@ -75,11 +75,12 @@ leaves ``bound``. Every agent ends together; ``env.agents`` is then empty.
 
 ## Arguments
 
-``parallel_env(scenario="di-formation", action_mode="broadcast", reward_mode="team", w_P=1.0, w_eps=1.0,
-lam=0.01, eta_max=None, obs_normalization="symlog", divergence_penalty=100.0, max_cycles=None,
-render_mode=None, bound=1e6, w_e=0.0, randomize=None, p_scale=None)``; ``scenario`` is a preset name, a
-:class:`etc_marl.Scenario`, a JSON/TOML scenario file, or a scenario family (above); the others are described in
-:class:`etc_marl.envs.core.FormationBatch`. ``render_mode``: ``"rgb_array"`` or ``"human"``.
+``parallel_env(scenario="di-formation", render_mode=None, **kwargs)``; ``scenario`` is a preset name, a
+:class:`etc_marl.Scenario`, a JSON/TOML scenario file, or a scenario family (above); ``render_mode``:
+``"rgb_array"`` or ``"human"``; ``kwargs`` are the keyword arguments of :class:`etc_marl.envs.core.FormationBatch`,
+described there with their defaults (``action_mode="broadcast"``, ``reward_mode="team"``, ``w_P=1.0``,
+``w_eps=1.0``, ``lam=0.01``, ``eta_max=None``, ``obs_normalization="symlog"``, ``divergence_penalty=100.0``,
+``max_cycles=None``, ``bound=1e6``, ``w_e=0.0``, ``randomize=None``, ``p_scale=None``).
 Infos per agent: ``broadcast`` (sent this slot), ``P``, ``messages`` (the agent's so far), ``r_com`` (the
 team's so far, %), ``margin1``, ``margin2`` (raw), ``diverged``.
 
@@ -123,39 +124,8 @@ class FormationParallelEnv(ParallelEnv, EzPickle):
         "is_parallelizable": True,
     }
 
-    def __init__(
-        self,
-        scenario="di-formation",
-        action_mode: str = "broadcast",
-        reward_mode: str = "team",
-        w_P: float = 1.0,
-        w_eps: float = 1.0,
-        lam: float = 0.01,
-        eta_max: float | None = None,
-        obs_normalization: str = "symlog",
-        divergence_penalty: float = 100.0,
-        max_cycles: int | None = None,
-        render_mode: str | None = None,
-        bound: float = 1e6,
-        w_e: float = 0.0,
-        randomize: dict | None = None,
-        p_scale: float | None = None,
-    ):
-        core_kwargs = dict(
-            action_mode=action_mode,
-            reward_mode=reward_mode,
-            w_P=w_P,
-            w_eps=w_eps,
-            lam=lam,
-            eta_max=eta_max,
-            obs_normalization=obs_normalization,
-            divergence_penalty=divergence_penalty,
-            max_cycles=max_cycles,
-            bound=bound,
-            w_e=w_e,
-            randomize=randomize,
-            p_scale=p_scale,
-        )
+    def __init__(self, scenario="di-formation", render_mode: str | None = None, **core_kwargs):
+        # the environment's options are FormationBatch's keyword arguments, their defaults its own (one list)
         EzPickle.__init__(self, scenario=scenario, render_mode=render_mode, **core_kwargs)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(

@@ -49,6 +49,16 @@ def _num(v: float) -> str:
     return f"{v:.2g}"
 
 
+def _at(r: dict[str, str]) -> str:
+    """A grid point's R_com and where it lies: ``1.53 at Dmax=0.5, η=2``."""
+    return f"{_num(_f(r, 'r_com_mean'))} at Dmax={_f(r, 'dmax'):g}, η={_f(r, 'eta'):g}"
+
+
+def _lowest_r_com(rows: list[dict[str, str]]) -> str:
+    """The grid point with the smallest mean R_com (:func:`_at`)."""
+    return _at(min(rows, key=lambda r: _f(r, "r_com_mean")))
+
+
 def paper_comparison(out: str | Path, seeds: int) -> list[dict[str, str]]:
     """Every number the paper's "Simulation results" reports, beside ours, from the CSVs in ``out``."""
     out = Path(out)
@@ -87,14 +97,7 @@ def paper_comparison(out: str | Path, seeds: int) -> list[dict[str, str]]:
         above = [r for r in both if _f(r, "r_com_mean") >= PAPER_DI_THRESHOLD]
         med_b = float(np.median([_f(r, "P_T_mean") for r in below])) if below else math.nan
         med_a = float(np.median([_f(r, "P_T_mean") for r in above])) if above else math.nan
-        rmin = min(di, key=lambda r: _f(r, "r_com_mean"))
-        add(
-            "di_formation_grid",
-            "smallest R_com over the grid [%]",
-            "(≈ 2.25 on panel c)",
-            f"{_num(_f(rmin, 'r_com_mean'))} at Dmax={_f(rmin, 'dmax'):g}, η={_f(rmin, 'eta'):g}",
-            seeds,
-        )
+        add("di_formation_grid", "smallest R_com over the grid [%]", "(≈ 2.25 on panel c)", _lowest_r_com(di), seeds)
         add(
             "di_formation_grid",
             "median P(q,T) of the points below / above R_com = 2.25 % (grid + η extension)",
@@ -109,7 +112,7 @@ def paper_comparison(out: str | Path, seeds: int) -> list[dict[str, str]]:
                 "di_formation_grid",
                 "largest R_com with P(q,T) > 1 (formation not reached) [%]",
                 "—",
-                f"{_num(_f(worst, 'r_com_mean'))} at Dmax={_f(worst, 'dmax'):g}, η={_f(worst, 'eta'):g}",
+                _at(worst),
                 seeds,
                 "from the η extension",
             )
@@ -121,26 +124,12 @@ def paper_comparison(out: str | Path, seeds: int) -> list[dict[str, str]]:
             seeds,
             di[0].get("xi_reason", ""),
         )
-    dt = load("di_tracking_grid")
-    if dt:
-        rmin = min(dt, key=lambda r: _f(r, "r_com_mean"))
-        add(
-            "di_tracking_grid",
-            "floor of R_com over the grid [%]",
-            "≈ 7",
-            f"{_num(_f(rmin, 'r_com_mean'))} at Dmax={_f(rmin, 'dmax'):g}, η={_f(rmin, 'eta'):g}",
-            seeds,
-        )
+    for grid, paper in (("di_tracking_grid", "≈ 7"), ("ss_tracking_grid", "≈ 1")):
+        g = load(grid)
+        if g:
+            add(grid, "floor of R_com over the grid [%]", paper, _lowest_r_com(g), seeds)
     sg = load("ss_tracking_grid")
     if sg:
-        rmin = min(sg, key=lambda r: _f(r, "r_com_mean"))
-        add(
-            "ss_tracking_grid",
-            "floor of R_com over the grid [%]",
-            "≈ 1",
-            f"{_num(_f(rmin, 'r_com_mean'))} at Dmax={_f(rmin, 'dmax'):g}, η={_f(rmin, 'eta'):g}",
-            seeds,
-        )
         div = [r for r in sg if _f(r, "diverged_frac") > 0]
         add(
             "ss_tracking_grid",
