@@ -294,18 +294,23 @@ def _build_parser() -> argparse.ArgumentParser:
         "--dpi", type=float, default=compare_defaults["dpi"].default, metavar="X", help="resolution of the figures"
     )
 
-    tr = sub.add_parser(
+    def training_parser(name: str, help: str, description: str, config, skip: tuple[str, ...]):
+        # train and train-front: --scenario, the config's fields as flags, and PPO's learning rate
+        p = sub.add_parser(name, help=help, **fmt, description=description)
+        p.add_argument("--scenario", required=True, metavar="PRESET|FILE", help=scenario_help)
+        add_config_flags(p, config, style=_FLAG_STYLE, skip=skip)
+        lr = PPO_DEFAULTS["learning_rate"]
+        p.add_argument("--learning-rate", type=float, default=lr, metavar="X", help="PPO's learning rate")
+        return p
+
+    training_parser(
         "train",
-        help="train a PPO triggering policy (needs the rl extra)",
-        **fmt,
-        description="stable-baselines3 PPO on SharedPolicyVecEnv; resumable; exports numpy weights. "
+        "train a PPO triggering policy (needs the rl extra)",
+        "stable-baselines3 PPO on SharedPolicyVecEnv; resumable; exports numpy weights. "
         "The options are the fields of etc_marl.learning.config.TrainConfig and "
         "etc_marl.envs.config.EnvConfig.",
-    )
-    tr.add_argument("--scenario", required=True, metavar="PRESET|FILE", help=scenario_help)
-    add_config_flags(tr, TrainConfig(), style=_FLAG_STYLE, skip=("ppo_kwargs", "progress", "command"))
-    tr.add_argument(
-        "--learning-rate", type=float, default=PPO_DEFAULTS["learning_rate"], metavar="X", help="PPO's learning rate"
+        TrainConfig(),
+        ("ppo_kwargs", "progress", "command"),
     )
 
     ss_defaults = inspect.signature(search_schedule).parameters
@@ -349,20 +354,14 @@ def _build_parser() -> argparse.ArgumentParser:
         help="stop after N evaluations (default: none; the search is deterministic: the same N, the same schedule)",
     )
 
-    tf = sub.add_parser(
+    training_parser(
         "train-front",
-        help="train one policy per λ (resumable)",
-        **fmt,
-        description="One PPO policy per λ and action mode into OUT/MODE_lamλ, skipping the finished "
+        "train one policy per λ (resumable)",
+        "One PPO policy per λ and action mode into OUT/MODE_lamλ, skipping the finished "
         "ones. The options are the fields of etc_marl.learning.config.FrontConfig and "
         "of its TrainConfig.",
-    )
-    tf.add_argument("--scenario", required=True, metavar="PRESET|FILE", help=scenario_help)
-    add_config_flags(
-        tf,
         FrontConfig(),
-        style=_FLAG_STYLE,
-        skip=(
+        (
             "train.out",
             "train.resume",
             "train.force",
@@ -376,21 +375,19 @@ def _build_parser() -> argparse.ArgumentParser:
             "train.env.lam",
         ),
     )
-    tf.add_argument(
-        "--learning-rate", type=float, default=PPO_DEFAULTS["learning_rate"], metavar="X", help="PPO's learning rate"
-    )
     return parser
 
 
 # --------------------------------------------------------------------------------------------------------------
 # Inputs checked at the boundary: the scenario (resolved once), output paths
 # --------------------------------------------------------------------------------------------------------------
-def _scenario(spec: str):
-    """The Scenario of ``--scenario``; a bad name or file is reported as the flag's error."""
+def _scenario(spec: str, resolve=None):
+    """The Scenario of ``--scenario`` (or what ``resolve`` makes of it); a bad name or file is reported as the
+    flag's error."""
     from etc_marl.scenario import ScenarioError, resolve_scenario
 
     try:
-        return resolve_scenario(spec)
+        return (resolve or resolve_scenario)(spec)
     except ScenarioError as err:
         if err.field == "scenario":
             raise ValueError(f"--scenario: got {err.value!r}, expected {err.expected}") from None
@@ -564,14 +561,8 @@ def _shipped_report(fit: list[Path], skipped: list[tuple[Path, str]]) -> list[st
 def _family_or_scenario(spec: str):
     """The Family or Scenario of ``compare --scenario``; a bad name or file is reported as the flag's error."""
     from etc_marl.analysis.family_compare import family_or_scenario
-    from etc_marl.scenario import ScenarioError
 
-    try:
-        return family_or_scenario(spec)
-    except ScenarioError as err:
-        if err.field == "scenario":
-            raise ValueError(f"--scenario: got {err.value!r}, expected {err.expected}") from None
-        raise
+    return _scenario(spec, family_or_scenario)
 
 
 def compare(args: argparse.Namespace) -> int:

@@ -380,60 +380,26 @@ def test_compare_rejects_an_empty_policy_list(capsys, tmp_path):
     assert not (tmp_path / "c").exists()
 
 
-def test_out_directories_are_created_but_not_their_parents(capsys, tmp_path):
-    rc, _, err = run(
-        capsys,
-        "compare",
-        "--policies",
-        "periodic",
-        "--seeds",
-        "1",
-        "--scenario",
-        "di-formation",
-        "--out",
-        str(tmp_path / "a" / "b" / "c"),
-    )
-    assert rc == 2 and "etc-marl: error: --out: " in err and "does not exist" in err
-    assert not (tmp_path / "a").exists()
-    rc, _, err = run(
-        capsys,
-        "search-schedule",
-        "--scenario",
-        "di-formation",
-        "--messages",
-        "2",
-        "--out",
-        str(tmp_path / "no" / "s.json"),
-    )
-    assert rc == 2 and "etc-marl: error: --out: " in err and not (tmp_path / "no").exists()
+SEARCH = ("search-schedule", "--scenario", "di-formation", "--messages", "2")
 
 
-def test_a_missing_policy_file_exits_2_naming_the_flag(capsys, tmp_path):
-    """An OSError exited with 1 while every other bad input exited with 2."""
-    rc, _, err = run(
-        capsys,
-        "compare",
-        "--policies",
-        "learned",
-        "--policy-file",
-        str(tmp_path / "p.npz"),
-        "--out",
-        str(tmp_path / "c"),
-    )
-    assert rc == 2 and err.startswith("etc-marl: error: --policy-file: ") and "p.npz" in err
-    rc, _, err = run(
-        capsys,
-        "search-schedule",
-        "--scenario",
-        "di-formation",
-        "--messages",
-        "2",
-        "--out",
-        str(tmp_path / "s.json"),
-        "--init",
-        str(tmp_path / "none.json"),
-    )
-    assert rc == 2 and err.startswith("etc-marl: error: --init: ") and "none.json" in err
+@pytest.mark.parametrize(
+    "argv, flag, named, absent",
+    [
+        # out directories are created, but not their parents
+        (("compare", "--policies", "periodic", "--seeds", "1", "--out", "a/b/c"), "--out", "does not exist", "a"),
+        ((*SEARCH, "--out", "no/s.json"), "--out", "no", "no"),
+        # a missing input file exited with 1 (an OSError) while every other bad input exited with 2
+        (("compare", "--policies", "learned", "--policy-file", "p.npz", "--out", "c"), "--policy-file", "p.npz", "c"),
+        ((*SEARCH, "--out", "s.json", "--init", "none.json"), "--init", "none.json", "s.json"),
+    ],
+)
+def test_a_bad_path_exits_2_naming_the_flag(capsys, tmp_path, argv, flag, named, absent):
+    paths = {"--out", "--policy-file", "--init"}  # the values of these flags are paths below tmp_path
+    argv = [str(tmp_path / a) if i and argv[i - 1] in paths else a for i, a in enumerate(argv)]
+    rc, out, err = run(capsys, *argv)
+    assert rc == 2 and out == "" and err.startswith(f"etc-marl: error: {flag}: ") and named in err, err
+    assert not (tmp_path / absent).exists()
 
 
 def test_search_schedule_gets_a_resolved_scenario(monkeypatch, capsys, tmp_path):
@@ -452,24 +418,8 @@ def test_search_schedule_gets_a_resolved_scenario(monkeypatch, capsys, tmp_path)
     monkeypatch.setattr(ss, "search_schedule", fake)
     path = tmp_path / "sc.json"
     preset("di-formation").replace(T=0.5).save(path)
-    assert (
-        main(
-            [
-                "search-schedule",
-                "--scenario",
-                str(path),
-                "--messages",
-                "2",
-                "--out",
-                str(tmp_path / "s.json"),
-                "--reference-period",
-                "5,10",
-                "--ends",
-                "0.4,0.5",
-            ]
-        )
-        == 0
-    )
+    argv = ["search-schedule", "--scenario", str(path), "--messages", "2", "--out", str(tmp_path / "s.json")]
+    assert main([*argv, "--reference-period", "5,10", "--ends", "0.4,0.5"]) == 0
     assert isinstance(got["scenario"], Scenario) and got["scenario"].T == 0.5
     assert (
         got["reference_period"] == (5, 10) and got["ends"] == (0.4, 0.5) and list(got["seeds"]) == list(range(500, 516))

@@ -13,21 +13,16 @@ def run_json(capsys, *argv):
     return json.loads(capsys.readouterr().out)
 
 
+def compare_args(scenario, policies, out, *extra, seeds=2):
+    """``etc-marl compare``'s command line (``seeds=None``: no --seeds, for --draws in ``extra``)."""
+    argv = ["compare", "--scenario", str(scenario), "--policies", policies, "--out", str(out), *extra]
+    return argv if seeds is None else [*argv, "--seeds", str(seeds)]
+
+
 def test_compare_json_schema_and_outputs(tmp_path, capsys):
     out = tmp_path / "cmp"
-    data = run_json(
-        capsys,
-        "compare",
-        "--scenario",
-        "di-formation",
-        "--seeds",
-        "2",
-        "--policies",
-        "analytic,periodic,static,random",
-        "--out",
-        str(out),
-        "--json",
-    )
+    argv = compare_args("di-formation", "analytic,periodic,static,random", out, "--json")
+    data = run_json(capsys, *argv)
     assert data["scenario"] == "di-formation" and data["seeds"] == 2
     assert data["front_keys"] == ["messages", "P_T", "P_tail"]
     policies = {r["policy"] for r in data["records"]}
@@ -46,37 +41,13 @@ def test_compare_json_schema_and_outputs(tmp_path, capsys):
         assert (out / name).exists(), name
     # rerun: every point is read back from points.jsonl, same numbers
     lines = (out / "points.jsonl").read_text().splitlines()
-    again = run_json(
-        capsys,
-        "compare",
-        "--scenario",
-        "di-formation",
-        "--seeds",
-        "2",
-        "--policies",
-        "analytic,periodic,static,random",
-        "--out",
-        str(out),
-        "--json",
-    )
+    again = run_json(capsys, *argv)
     assert again["records"] == data["records"]
     assert (out / "points.jsonl").read_text().splitlines() == lines
 
 
 def test_compare_tracking_has_eps0_key(tmp_path, capsys):
-    data = run_json(
-        capsys,
-        "compare",
-        "--scenario",
-        "di-tracking",
-        "--seeds",
-        "2",
-        "--policies",
-        "periodic",
-        "--out",
-        str(tmp_path),
-        "--json",
-    )
+    data = run_json(capsys, *compare_args("di-tracking", "periodic", tmp_path, "--json"))
     assert data["front_keys"] == ["messages", "P_T", "P_tail", "eps0_T"]
     assert all(r["eps0_T"] > 0 for r in data["records"])
 
@@ -129,19 +100,8 @@ def _diverging():
 def test_diverged_episodes_are_reported_apart(tmp_path, capsys):
     import csv
 
-    data = run_json(
-        capsys,
-        "compare",
-        "--scenario",
-        str(_write_scenario(tmp_path, _diverging())),
-        "--seeds",
-        "8",
-        "--policies",
-        "periodic",
-        "--out",
-        str(tmp_path / "cmp"),
-        "--json",
-    )
+    argv = compare_args(_write_scenario(tmp_path, _diverging()), "periodic", tmp_path / "cmp", seeds=8)
+    data = run_json(capsys, *argv, "--json")
     recs = data["records"]
     mixed = [r for r in recs if 0 < r["diverged"] < r["n"]]
     assert mixed, "the test needs points where some episodes diverged and some did not"
@@ -154,22 +114,7 @@ def test_diverged_episodes_are_reported_apart(tmp_path, capsys):
     summary = list(csv.DictReader((tmp_path / "cmp" / "summary.csv").open()))
     assert {int(s["n_ok"]) for s in summary} == {r["n_ok"] for r in recs}
     # the table shows the count beside the means and says the diverged ones are left out
-    assert (
-        main(
-            [
-                "compare",
-                "--scenario",
-                str(tmp_path / "sc.json"),
-                "--seeds",
-                "8",
-                "--policies",
-                "periodic",
-                "--out",
-                str(tmp_path / "cmp"),
-            ]
-        )
-        == 0
-    )
+    assert main(argv) == 0
     out = capsys.readouterr().out
     r = mixed[0]
     line = next(ln for ln in out.splitlines() if ln.startswith("periodic") and ln.split()[1] == f"{r['knob']:g}")
@@ -201,20 +146,7 @@ def test_learned_policies_with_one_file_name_are_told_apart(tmp_path, capsys):
     a = _copy_policy("di-formation-eta-lam0.03", tmp_path / "run-eta")
     b = _copy_policy("di-formation-cloned", tmp_path / "run-cloned")
     out = tmp_path / "cmp"
-    argv = [
-        "compare",
-        "--scenario",
-        str(_write_scenario(tmp_path, SHORT_DI)),
-        "--seeds",
-        "2",
-        "--policies",
-        "learned",
-        "--policy-file",
-        str(a),
-        str(b),
-        "--out",
-        str(out),
-    ]
+    argv = compare_args(_write_scenario(tmp_path, SHORT_DI), "learned", out, "--policy-file", str(a), str(b))
     data = run_json(capsys, *argv, "--json")
     labels = [r["label"] for r in data["records"]]
     assert labels == ["learned:run-eta/policy (eta)", "learned:run-cloned/policy (broadcast)"]
@@ -238,18 +170,7 @@ def test_learned_policies_with_one_file_name_are_told_apart(tmp_path, capsys):
 
 def test_damaged_resume_file_is_named_and_a_cut_last_line_is_repaired(tmp_path, capsys):
     out = tmp_path / "cmp"
-    argv = [
-        "compare",
-        "--scenario",
-        str(_write_scenario(tmp_path, SHORT_DI)),
-        "--seeds",
-        "2",
-        "--policies",
-        "periodic",
-        "--out",
-        str(out),
-        "--json",
-    ]
+    argv = compare_args(_write_scenario(tmp_path, SHORT_DI), "periodic", out, "--json")
     first = run_json(capsys, *argv)
     pts = out / "points.jsonl"
     lines = pts.read_text().splitlines()
@@ -322,10 +243,7 @@ def test_progress_and_summary_go_to_a_log(tmp_path):
 
 
 def test_table_explains_its_columns(capsys, tmp_path):
-    assert (
-        main(["compare", "--scenario", "di-tracking", "--seeds", "2", "--policies", "periodic", "--out", str(tmp_path)])
-        == 0
-    )
+    assert main(compare_args("di-tracking", "periodic", tmp_path)) == 0
     out = capsys.readouterr().out
     for needle in (
         "knob: periodic: the period K [slots]",
@@ -388,15 +306,10 @@ def test_compare_over_a_family_json_and_files(tmp_path, capsys):
 
 
 def test_a_preset_without_draws_is_the_preset_comparison(tmp_path, capsys):
-    data = run_json(
-        capsys, "compare", "--scenario", "di-formation", "--seeds", "2", "--policies", "periodic",
-        "--out", str(tmp_path), "--json",
-    )  # fmt: skip
+    data = run_json(capsys, *compare_args("di-formation", "periodic", tmp_path, "--json"))
     assert data["scenario"] == "di-formation" and data["seeds"] == 2 and "family" not in data
-    one = run_json(
-        capsys, "compare", "--scenario", "di-formation", "--draws", "2", "--policies", "periodic",
-        "--out", str(tmp_path / "one"), "--json",
-    )  # fmt: skip
+    argv = compare_args("di-formation", "periodic", tmp_path / "one", "--draws", "2", "--json", seeds=None)
+    one = run_json(capsys, *argv)
     assert one["family"] == "di-formation" and one["draw_seeds"] == [5_000_000, 5_000_001]
 
 

@@ -220,22 +220,10 @@ def test_compare_cache_tells_apart_policies_with_the_same_lambda_and_name(traine
         last = max(int(k[1:]) for k in arrays if k.startswith("b"))
         arrays[f"b{last}"] = np.array(bias, dtype=arrays[f"b{last}"].dtype)
         np.savez(tmp_path / d / "policy.npz", **arrays)
-    out = tmp_path / "cmp"
-    a, _ = run_compare(
-        SC,
-        policies=["learned"],
-        num_seeds=2,
-        learned=[LearnedPolicy(tmp_path / "a" / "policy.npz")],
-        out=out,
-        progress=False,
-    )
-    b, _ = run_compare(
-        SC,
-        policies=["learned"],
-        num_seeds=2,
-        learned=[LearnedPolicy(tmp_path / "b" / "policy.npz")],
-        out=out,
-        progress=False,
+    out = tmp_path / "cmp"  # one resume file for both runs
+    a, b = (
+        run_compare(SC, ["learned"], 2, out, progress=False, learned=[LearnedPolicy(tmp_path / d / "policy.npz")])[0]
+        for d in ("a", "b")
     )
     assert b[-1].mean["r_com"] == 100.0 and a[-1].mean["r_com"] < 100.0
 

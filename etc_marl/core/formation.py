@@ -132,18 +132,9 @@ class Graphs(NamedTuple):
         return int(self.edge_i.shape[1])
 
     def episode(self, b: int) -> Graph:
-        """Episode b's graph (views of its rows)."""
-        E = int(self.num_edges[b])
-        M = int(self.nbr_ptr[b, -1])
-        return Graph(
-            self.edge_i[b, :E],
-            self.edge_j[b, :E],
-            self.edge_w[b, :E],
-            self.nbr_ptr[b],
-            self.nbr_idx[b, :M],
-            self.nbr_w[b, :M],
-            float(self.alpha_M[b]),
-        )
+        """Episode b's graph (views of its rows): what the kernels take, :func:`episode_graph` run as Python."""
+        g = episode_graph.py_func(self, b)
+        return g._replace(alpha_M=float(g.alpha_M))
 
     def put(self, rows: np.ndarray, new: "Graphs") -> "Graphs":
         """Episodes ``rows`` [k] take the k graphs of ``new``, in place; when they do not fit, a wider copy
