@@ -416,24 +416,26 @@ def _dump_json(data: Any) -> str | None:
         return None
 
 
+#: the kinds of file case, each label starting with its kind (a spec case's is resolve_scenario(…))
+FILE_KINDS = (
+    "bytes",
+    "non-object",
+    "deep",
+    "encoding",
+    "truncated",
+    "mutated",
+    "toml-token",
+    "directory",
+    "missing",
+    "spec",
+)
+
+
 def file_case(rng: random.Random, tmp: Path, index: int) -> tuple[Callable[[], Scenario], str]:
     """A file (or path) for load_scenario / resolve_scenario, and what it holds."""
     suffix = rng.choice([".json", ".toml"])
     path = tmp / f"case{index}{suffix}"
-    kind = rng.choice(
-        [
-            "bytes",
-            "non-object",
-            "deep",
-            "encoding",
-            "truncated",
-            "mutated",
-            "toml-token",
-            "directory",
-            "missing",
-            "spec",
-        ]
-    )
+    kind = rng.choice(FILE_KINDS)
     text: str | bytes | None = None
     if kind == "bytes":
         text = bytes(rng.randrange(256) for _ in range(rng.randrange(0, 400)))
@@ -495,7 +497,7 @@ def file_case(rng: random.Random, tmp: Path, index: int) -> tuple[Callable[[], S
         text = "\n".join(lines) + "\n"
         suffix = ".toml"
         path = path.with_suffix(".toml")
-        kind = f"toml {key} = {token[:20]}"
+        kind = f"toml-token {key} = {token[:20]}"
     elif kind == "directory":
         path.mkdir()
     elif kind == "missing":

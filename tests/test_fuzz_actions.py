@@ -314,9 +314,8 @@ class Batch(Vector):
             self.core.reset(SEED)
 
 
-class SB3(Gym):
+class SB3(Vector):
     name = "sb3"
-    size = B * N
     unit = True
 
     def __init__(self, mode):
@@ -346,12 +345,8 @@ class SB3(Gym):
     def as_action(self, values, k=None):
         return list(values) if self.mode == "broadcast" else [[v] for v in values]
 
-    def step(self, action):
-        self.env.step(action)
-
     def subject(self, k):
-        b, i = divmod(k, N)
-        return f"agent {i} of episode {b} (sub-env {k})"
+        return f"{super().subject(k)} (sub-env {k})"
 
 
 class SB3Raw(SB3):

@@ -79,16 +79,5 @@ def test_file_cases_cover_each_kind(fuzz, tmp_path):
         rng = random.Random(f"3:{i}")
         _, label = fuzz.file_case(rng, tmp_path, i)
         labels.add(label.split()[1] if label.startswith("file") else "spec")
-    for kind in (
-        "bytes",
-        "non-object",
-        "deep",
-        "encoding",
-        "truncated",
-        "mutated",
-        "toml",
-        "directory",
-        "missing",
-        "spec",
-    ):
+    for kind in fuzz.FILE_KINDS:
         assert any(lab.startswith(kind) for lab in labels), (kind, labels)
