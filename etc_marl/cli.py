@@ -250,7 +250,8 @@ def _build_parser() -> argparse.ArgumentParser:
         "--policies",
         default=",".join(DEFAULT_POLICIES),
         metavar="LIST",
-        help=f"comma-separated, from {', '.join(POLICY_NAMES)}",
+        help=f"comma-separated, from {', '.join(POLICY_NAMES)}; over a family also 'teacher' (the privileged "
+        "lookahead teacher, not a local policy: opt-in, it costs (N + 1)·40 times an episode)",
     )
     cmp_.add_argument(
         "--seeds",
@@ -312,6 +313,20 @@ def _build_parser() -> argparse.ArgumentParser:
         TrainConfig(),
         ("ppo_kwargs", "progress", "command"),
     )
+
+    from etc_marl.learning.family_recipe import FamilyTrainConfig
+
+    tf = sub.add_parser(
+        "train-family",
+        help="train one local triggering policy for a scenario family (DAgger from the privileged teacher, "
+        "then an evolution strategy; needs the rl extra)",
+        **fmt,
+        description="The family recipe of etc_marl.learning.family_recipe: the lookahead teacher distilled "
+        "into a local MLP, fine-tuned against the periodic schedule as good on each training draw. "
+        "Resumable; exports numpy weights to OUT/policy.npz. The options are the fields of FamilyTrainConfig.",
+    )
+    tf.add_argument("--scenario", required=True, metavar="FAMILY|FILE", help="a scenario family (name or file)")
+    add_config_flags(tf, FamilyTrainConfig(), style=_FLAG_STYLE)
 
     ss_defaults = inspect.signature(search_schedule).parameters
     ss = sub.add_parser(
@@ -628,7 +643,13 @@ def _compare_family(args: argparse.Namespace, spec, names: list[str]) -> int:
     num_draws = DEFAULT_DRAWS if args.draws is None else args.draws
     draw_seeds(num_draws)  # a bad --draws is answered before any work
     learned = []
-    for f in args.policy_file if "learned" in names else []:
+    files = args.policy_file
+    shipped = False
+    if "learned" in names and not files:
+        from etc_marl.baselines.shipped import select_shipped_family
+
+        files, shipped = select_shipped_family(fam.to_dict()), True
+    for f in files if "learned" in names else []:
         try:
             learned.append(LearnedPolicy(f))
         except (ValueError, OSError, EOFError, zipfile.BadZipFile) as err:
@@ -638,10 +659,13 @@ def _compare_family(args: argparse.Namespace, spec, names: list[str]) -> int:
     res = run_family_compare(
         fam, names, num_draws, out, learned=learned, resume=args.resume, fmt=args.fmt, dpi=args.dpi
     )
-    if "learned" in names and not learned:
+    if "learned" in names and shipped:
         print(
-            f"{PROG}: learned: no --policy-file given; the shipped policies were trained on presets, pass a "
-            "policy with --policy-file FILE.npz to compare it over the family",
+            f"{PROG}: learned: loaded the shipped {_names(files)} (trained on this family)"
+            if learned
+            else f"{PROG}: learned: no shipped policy was trained on {fam.name!r} (as given: a family file that "
+            "changes a distribution is another family); train one with etc-marl train-family --scenario "
+            f"{args.scenario} and pass it with --policy-file RUN/policy.npz",
             file=sys.stderr,
         )
     if args.json:
@@ -679,6 +703,27 @@ def train_cmd(args: argparse.Namespace) -> int:
     path = train(sc, _train_config(args, TrainConfig()))
     steps = json.loads(path.with_suffix(".json").read_text())["timesteps"]
     print(f"policy written to {path} (sidecar {path.with_suffix('.json')}) after {steps:,} agent-steps")
+    return 0
+
+
+def train_family_cmd(args: argparse.Namespace) -> int:
+    from etc_marl.learning.family_recipe import FamilyTrainConfig, train_family
+    from etc_marl.scenario.family import Family
+
+    fam = _family_or_scenario(args.scenario)
+    if not isinstance(fam, Family):
+        raise ValueError(
+            f"--scenario: got {args.scenario!r}, a single scenario; train-family takes a family "
+            "(train a policy for one scenario with etc-marl train)"
+        )
+    _check_out("--out", args.out)
+    cfg = config_from_args(FamilyTrainConfig, args, style=_FLAG_STYLE)
+    pol = train_family(fam, cfg)
+    meta = pol.meta
+    print(
+        f"policy written to {pol.path} (sidecar {pol.path.with_suffix('.json')}) after "
+        f"{meta['agent_steps']:,} agent-steps of the evolution stage"
+    )
     return 0
 
 
@@ -726,6 +771,7 @@ COMMANDS = {
     "compare": compare,
     "train": train_cmd,
     "train-front": train_front_cmd,
+    "train-family": train_family_cmd,
     "search-schedule": search_schedule_cmd,
 }
 

@@ -77,7 +77,7 @@ from etc_marl.analysis.evaluation import Summary, summarize
 from etc_marl.analysis.metrics import EpisodeRecord
 from etc_marl.baselines import Always, RandomRate
 from etc_marl.baselines.base import Policy
-from etc_marl.baselines.teacher import bind_privileged
+from etc_marl.baselines.teacher import LookaheadTeacher, bind_privileged
 from etc_marl.core.metrics import p_tail, r_com, r_com_excl_t0
 from etc_marl.core.observation import local_observations
 from etc_marl.core.simulator import SHARED_FIELDS, BatchSimulator
@@ -115,6 +115,14 @@ DEFAULT_DRAWS = 50
 RTOL = 0.02
 #: the points a policy point is measured against, draw by draw (never against points of its own kind)
 BASELINES = ("always", "periodic", "static", "relative", "random")
+#: a learned or privileged point is measured against every rule a user could deploy instead, the
+#: event-triggered ones (analytic over η, dynamic over θ) included
+ALL_BASELINES = (*BASELINES, "analytic", "dynamic")
+JUDGED_AGAINST_ALL = ("learned", "teacher")
+#: the privileged lookahead teacher's points (``policies`` naming "teacher"; not in the default list:
+#: it costs (N + 1)·H times an episode): κ at H = 40 slots, no broadcast in the lookahead, the team's P
+TEACHER_KAPPAS = (0.003, 0.01, 0.03)
+TEACHER_HORIZON = 40
 #: the periodic schedules ("always" is period 1)
 PERIODIC = ("always", "periodic")
 #: periods [slots] swept over a family: denser than the preset comparison's at long periods, where a
@@ -452,7 +460,8 @@ def draw_verdicts(summaries: Sequence[Summary], keys: Sequence[str], rtol: float
     kind = ["periodic" if k in PERIODIC else k for k in kinds]
     per = np.array([k == "periodic" for k in kind])
     for j in range(P):
-        base = np.array([k in BASELINES and kind[i] != kind[j] for i, k in enumerate(kinds)])
+        against = ALL_BASELINES if kinds[j] in JUDGED_AGAINST_ALL else BASELINES
+        base = np.array([k in against and kind[i] != kind[j] for i, k in enumerate(kinds)])
         out.best[j], out.ratio[j] = cheapest_as_good(j, m["messages"], list(errs), m["ok"], base, rtol)
         if kind[j] == "periodic":
             continue
@@ -563,7 +572,9 @@ def run_family_compare(
     from etc_marl.analysis.plots import check_format
 
     fam = as_family(family_spec)
-    names = check_policies(policies or POLICY_NAMES)
+    names = list(policies or POLICY_NAMES)
+    with_teacher = "teacher" in names
+    names = check_policies([n for n in names if n != "teacher"])
     seeds = draw_seeds(num_draws, first_seed)
     check_format(fmt, dpi)
     if batch not in BATCH_MODES:
@@ -576,6 +587,11 @@ def run_family_compare(
         atomic_write(outdir / "draws.csv", csv_text(list(draws[0]), [list(r.values()) for r in draws]))
     digest = _family_hash(fam, seeds)
     grid = family_grid(names, scenarios)
+    if with_teacher:
+        grid += [
+            (f"teacher:{k:g}:{TEACHER_HORIZON}", lambda k=k: LookaheadTeacher(k, TEACHER_HORIZON, "never"))
+            for k in TEACHER_KAPPAS
+        ]
     learned = list(learned or []) if "learned" in names else []
     tags = learned_tags(learned)
     n_random = len([g for g in grid if g[0].startswith("analytic")]) if "random" in names else 0
@@ -662,13 +678,22 @@ def table(result: FamilyComparison) -> str:
         "P(q,T)/always, P_tail/always: the geometric mean over the draws of the point's P divided by always-"
         "broadcast's on the same draw [95 % interval of the log ratio], over the draws neither diverged on.",
         f"vs cheapest baseline as good: on each draw the fewest-message point of {', '.join(BASELINES)} (not of "
-        f"the point's own kind) whose {errs} are within {100 * RTOL:g} % of the point's or lower; shown: the "
+        f"the point's own kind; for learned and teacher points also of analytic and dynamic) whose {errs} are "
+        f"within {100 * RTOL:g} % of the point's or lower; shown: the "
         "median over draws of the point's messages / that baseline's (< 1: cheaper), on how many draws the "
         "point sends no more, the baseline's usual kind and (k none) the draws on which no baseline was as good "
         "(counted as no worse, left out of the median).",
         "vs periodic as good: the same against the periodic schedules (periodic, always), the messages a "
         "periodic schedule needs on the draw interpolated log-log between the periods run; (k ≤) the draws on "
         "which the longest period run was already as good (its messages, an upper bound, are used).",
+        *(
+            [
+                "teacher: the privileged lookahead teacher (it reads the whole team's true state and simulates "
+                "ahead): not a local policy, a near-upper bound for one."
+            ]
+            if any(r["policy"] == "teacher" for r in result.rows)
+            else []
+        ),
     ]
     lines += ["", *(w for f in footer for w in textwrap.wrap(f, 110, subsequent_indent="  "))]
     return "\n".join(lines)
@@ -682,6 +707,7 @@ def records_json(result: FamilyComparison) -> dict:
         "draw_seeds": list(result.seeds),
         "draw_scenarios": result.draws(),
         "baselines": list(BASELINES),
+        "baselines_of_learned": list(ALL_BASELINES),
         "rtol": result.rtol,
         "error_keys": list(result.keys),
         "records": result.rows,

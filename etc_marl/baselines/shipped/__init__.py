@@ -71,3 +71,19 @@ def select_shipped(scenario: Scenario | str | Path) -> tuple[list[Path], list[tu
 def shipped_policies(scenario: Scenario | str | Path) -> list[Path]:
     """The shipped policies that fit ``scenario`` (a Scenario, preset name or file), by file name."""
     return select_shipped(scenario)[0]
+
+
+def select_shipped_family(family_dict: dict) -> list[Path]:
+    """The shipped family policies trained on the family ``family_dict`` (a Family's ``to_dict()``): those whose
+    sidecar's ``family`` equals it, field for field — a family file that changes any distribution does not
+    get them."""
+    fit = []
+    for side in sorted(HERE.glob("*.json")):
+        npz = side.with_suffix(".npz")
+        try:
+            meta = json.loads(side.read_text())
+        except json.JSONDecodeError:
+            continue
+        if npz.exists() and meta.get("family") == json.loads(json.dumps(family_dict)):
+            fit.append(npz)
+    return fit

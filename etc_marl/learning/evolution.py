@@ -1,0 +1,350 @@
+"""Fine-tune a local triggering policy on a family's own yardstick with evolution strategies (numpy only).
+
+The comparison judges a trigger draw by draw, on quantities that span decades across missions: messages,
+P(q,T) and P_tail, each relative to always-broadcast on the same draw (D34). PPO's per-slot reward cannot
+say that; an episodic, scale-free objective can. For a policy with parameters w, over a set of draws d,
+
+    C(w) = mean_d [ log(m_d / m_d^always) + α · ( log(P_T,d / P_T,d^always) + log(P_tail,d / P_tail,d^always) ) ]
+
+(m the messages sent). α sets the trade-off, the point of the front the policy lands on: larger α buys
+lower P with more messages. C is minimised with the antithetic evolution strategy of Salimans et al.,
+"Evolution strategies as a scalable alternative to reinforcement learning" (2017): 2·population copies
+w ± σε_k per generation, centred-rank fitness shaping, Adam on the estimated gradient. Every generation
+meets fresh training draws (so the policy is pushed to work on the family, not on a few missions), and
+all copies of one generation meet the same draws and seeds (common random numbers).
+
+The policy is an MLP on agent i's local observation (:mod:`etc_marl.core.observation`) with one logit,
+exported in the format of :class:`etc_marl.baselines.learned.LearnedPolicy` (broadcast mode): it runs on
+any team size, graph and horizon, without torch. Candidates are evaluated batched: episode b of the
+simulator runs copy c's parameters on draw d, every copy and draw of one team size in one simulator (D32).
+
+Seeds: generation g draws from ``family.draw(EVOLUTION_SEED + 100 000·seed + k)`` (3 000 000 + …); model selection uses
+the fixed validation draws 900 000 + k (never the comparison's held-out 5 000 000 + k, D34). A run
+writes ``progress.jsonl`` (one line a generation) and ``state.npz`` (parameters, Adam moments, best so far)
+as it goes, and resumes from them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from etc_marl.analysis.family_compare import as_family, batches
+from etc_marl.baselines.learned import LearnedPolicy
+from etc_marl.core.metrics import p_tail
+from etc_marl.core.observation import OBS_DIM, local_observations
+from etc_marl.core.simulator import BatchSimulator
+from etc_marl.envs.spaces import clip_observations
+from etc_marl.learning.dagger import export_student
+from etc_marl.scenario import Scenario
+from etc_marl.util.atomic import atomic_write
+
+__all__ = ["EVOLUTION_SEED", "VALIDATION_SEED", "EvolutionConfig", "evaluate_population", "evolve"]
+
+EVOLUTION_SEED = 3_000_000
+VALIDATION_SEED = 900_000
+OBJECTIVES = ("periodic", "tradeoff")
+
+
+@dataclass
+class EvolutionConfig:
+    """The recipe (each field a flag of ``etc-marl train --recipe evolution``)."""
+
+    objective: str = "periodic"  # "periodic": log(messages / periodic's as good), "tradeoff": C(w) with α
+    alpha: float = 0.5  # "tradeoff": weight of log P (P_T and P_tail each) against log messages in C(w)
+    pool: int = 48  # "periodic": the fixed training draws (periodic front run once), sampled per generation
+    generations: int = 60
+    population: int = 12  # antithetic pairs per generation (2·population copies)
+    draws: int = 8  # training draws per generation
+    sigma: float = 0.05  # the perturbation's standard deviation, in parameter units
+    lr: float = 0.03  # Adam's step size
+    hidden: tuple[int, ...] = (16,)  # hidden layers (tanh) of a policy started from scratch
+    validate_every: int = 10  # generations between evaluations on the validation draws
+    validation_draws: int = 16
+    seed: int = 0
+    init: str | None = None  # a LearnedPolicy .npz (broadcast mode) to start from, e.g. a DAgger student
+
+    def __post_init__(self) -> None:
+        if self.objective not in OBJECTIVES:
+            raise ValueError(f"objective: got {self.objective!r}, expected one of {OBJECTIVES}")
+        for name in ("generations", "population", "draws", "validate_every", "validation_draws", "pool"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{name}: got {v!r}, expected an integer >= 1")
+        for name in ("alpha", "sigma", "lr"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
+                raise ValueError(f"{name}: got {v!r}, expected a finite number > 0")
+
+
+# -- parameters as one flat vector ---------------------------------------------------------------------
+def _shapes(sizes: Sequence[int]) -> list[tuple[tuple[int, int], tuple[int]]]:
+    return [((b, a), (b,)) for a, b in zip(sizes[:-1], sizes[1:], strict=True)]
+
+
+def flatten(layers: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    return np.concatenate([np.concatenate([W.ravel(), b.ravel()]) for W, b in layers])
+
+
+def unflatten(w: np.ndarray, sizes: Sequence[int]) -> list[tuple[np.ndarray, np.ndarray]]:
+    out, k = [], 0
+    for ws, bs in _shapes(sizes):
+        nW, nb = ws[0] * ws[1], bs[0]
+        out.append((w[..., k : k + nW].reshape(*w.shape[:-1], *ws), w[..., k + nW : k + nW + nb]))
+        k += nW + nb
+    return out
+
+
+def _one_logit(layers):
+    """A LearnedPolicy's two-logit head (logit 1 − logit 0 decides) folded into one logit."""
+    W, b = layers[-1]
+    return [*layers[:-1], (W[1:2] - W[0:1], b[1:2] - b[0:1])]
+
+
+def _two_logits(layers):
+    W, b = layers[-1]
+    return [*layers[:-1], (np.concatenate([np.zeros_like(W), W]), np.concatenate([np.zeros_like(b), b]))]
+
+
+# -- evaluation -------------------------------------------------------------------------------------------
+def evaluate_population(
+    weights: np.ndarray, sizes: Sequence[int], scenarios: Sequence[Scenario], seeds: Sequence[int]
+) -> dict[str, np.ndarray]:
+    """Run every copy ``weights[c]`` [C, P] on every draw (``scenarios[d]`` on ``seeds[d]``), one episode each.
+
+    Returns messages, P_T and P_tail, each [C, D], and the agent-steps run. Copies of one draw share its
+    seed, so they meet the same perturbations."""
+    C, D = weights.shape[0], len(scenarios)
+    messages = np.zeros((C, D))
+    PT = np.zeros((C, D))
+    PTail = np.zeros((C, D))
+    diverged = np.zeros((C, D), dtype=bool)
+    steps = 0
+    for idx in batches(list(scenarios)):
+        rows_c = np.repeat(np.arange(C), len(idx))  # episode b runs copy rows_c[b] on draw rows_d[b]
+        rows_d = np.tile(np.asarray(idx), C)
+        sim = BatchSimulator([scenarios[d] for d in rows_d], parallel=False)
+        sim.reset([int(seeds[d]) for d in rows_d])
+        # each episode's layers, W transposed to [B, in, out] for a batched matmul
+        layers_t = [(np.ascontiguousarray(W.transpose(0, 2, 1)), b) for W, b in unflatten(weights[rows_c], sizes)]
+        S = np.asarray(sim.episode_num_slots)
+        P = np.full((int(S.max()), sim.B), np.nan)
+        P[0] = sim.P
+        sent = sim.delivered.sum(axis=1).astype(np.float64)
+        k = 1
+        while not sim.done:
+            live = ~sim.episode_done
+            x = clip_observations(local_observations(sim, "symlog"), "symlog").astype(np.float64)
+            for W, b in layers_t[:-1]:
+                x = np.tanh(np.matmul(x, W) + b[:, None, :])
+            W, b = layers_t[-1]
+            z = np.matmul(x, W)[..., 0] + b[:, None, 0]
+            sim.step((z > 0.0) & live[:, None], active=live)
+            P[k, live] = sim.P[live]
+            sent[live] += sim.delivered[live].sum(axis=1)
+            steps += int(live.sum()) * sim.N
+            k += 1
+        for b in range(sim.B):
+            c, d = rows_c[b], rows_d[b]
+            messages[c, d] = sent[b]
+            PT[c, d] = P[S[b] - 1, b]
+            PTail[c, d] = p_tail(P[: S[b], b])
+            diverged[c, d] = sim.diverged[b]
+    return {"messages": messages, "P_T": PT, "P_tail": PTail, "diverged": diverged, "agent_steps": steps}
+
+
+def objective(res: dict, ref: dict, alpha: float) -> np.ndarray:
+    """C per copy [C]: the mean over draws of log messages + α (log P_T + log P_tail), each relative to
+    ``ref`` (always-broadcast's [1, D]); a diverged episode costs +inf."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c = np.log(res["messages"] / ref["messages"]) + alpha * (
+            np.log(res["P_T"] / ref["P_T"]) + np.log(res["P_tail"] / ref["P_tail"])
+        )
+    c = np.where(res["diverged"] | ~np.isfinite(c), np.inf, c)
+    return c.mean(axis=1)
+
+
+def periodic_fronts(scenarios: Sequence[Scenario], seeds: Sequence[int]) -> dict[str, np.ndarray]:
+    """Each draw's periodic front: never (t = 0 only), the family comparison's periods, always —
+    messages [Q, D], P_T [Q, D], P_tail [Q, D] (Q schedules)."""
+    from etc_marl.analysis.family_compare import FAMILY_PERIODS, run_draws
+    from etc_marl.baselines import Always, Never, Periodic
+
+    shortest = min(sc.num_slots for sc in scenarios)
+    pols = [Never(), *(Periodic(k) for k in FAMILY_PERIODS if k < shortest), Always()]
+    recs = [run_draws(p, list(scenarios), list(seeds)) for p in pols]
+    return {
+        "messages": np.array([[r.messages for r in rs] for rs in recs], dtype=np.float64),
+        "P_T": np.array([[r.P_T for r in rs] for rs in recs]),
+        "P_tail": np.array([[r.P_tail for r in rs] for rs in recs]),
+    }
+
+
+def periodic_cost(res: dict, front: dict, cols: np.ndarray) -> np.ndarray:
+    """Per copy [C]: the mean over draws of log(messages / the messages periodic needs to be as good on the
+    draw) — P_T and P_tail each within RTOL (family_compare.periodic_budget, log-log between the schedules
+    of ``front``'s columns ``cols``). A copy better than always on a draw is measured against always's
+    messages; a diverged one costs +inf."""
+    from etc_marl.analysis.family_compare import RTOL, periodic_budget
+
+    C, D = res["messages"].shape
+    out = np.zeros((C, D))
+    for d, col in enumerate(cols):
+        m, errs = front["messages"][:, col], np.stack([front["P_T"][:, col], front["P_tail"][:, col]])
+        for c in range(C):
+            if res["diverged"][c, d]:
+                out[c, d] = math.inf
+                continue
+            budget, _ = periodic_budget(m, errs, np.array([res["P_T"][c, d], res["P_tail"][c, d]]) * (1.0 + RTOL))
+            out[c, d] = math.log(res["messages"][c, d] / (budget if math.isfinite(budget) else m.max()))
+    return out.mean(axis=1)
+
+
+def _always(scenarios, seeds):
+    """Always-broadcast's messages, P_T, P_tail [1, D] (the copies' reference on the same draws)."""
+    from etc_marl.analysis.family_compare import run_draws
+    from etc_marl.baselines import Always
+
+    recs = run_draws(Always(), list(scenarios), list(seeds))
+    return {
+        "messages": np.array([[r.messages for r in recs]], dtype=np.float64),
+        "P_T": np.array([[r.P_T for r in recs]]),
+        "P_tail": np.array([[r.P_tail for r in recs]]),
+    }
+
+
+def _centred_ranks(x: np.ndarray) -> np.ndarray:
+    r = np.empty(x.size)
+    r[np.argsort(x, kind="stable")] = np.arange(x.size)
+    return r / (x.size - 1) - 0.5
+
+
+def evolve(
+    family_spec, out: str | Path, cfg: EvolutionConfig | None = None, log: Callable[[str], None] | None = print
+) -> LearnedPolicy:
+    """Run the evolution strategy of the module docstring; exports the best validated policy to ``out/policy.npz``."""
+    cfg = cfg or EvolutionConfig()
+    fam = as_family(family_spec)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    conf = json.loads(json.dumps({"family": fam.to_dict(), "config": asdict(cfg)}))
+    conf_file = out / "config.json"
+    if conf_file.exists():
+        # the same run, perhaps extended: everything but the number of generations must agree
+        old = json.loads(conf_file.read_text())
+        old["config"]["generations"] = cfg.generations
+        if old != conf:
+            raise ValueError(f"out: {out} holds a run with another family or config; use another folder")
+    atomic_write(conf_file, json.dumps(conf, indent=2))
+    if cfg.init is not None:
+        init = LearnedPolicy(cfg.init)
+        if init.action_mode != "broadcast":
+            raise ValueError(f"init: {cfg.init} is an {init.action_mode!r}-mode policy, expected 'broadcast'")
+        layers = _one_logit(init.layers)
+        sizes = [OBS_DIM, *[W.shape[0] for W, _ in layers]]
+        w = flatten(layers)
+    else:
+        sizes = [OBS_DIM, *cfg.hidden, 1]
+        rng0 = np.random.default_rng([cfg.seed, 0x1A17])
+        w = np.concatenate(
+            [
+                np.concatenate([rng0.normal(0, 1 / math.sqrt(a), a * b), np.zeros(b)])
+                for a, b in zip(sizes[:-1], sizes[1:], strict=True)
+            ]
+        )
+    state_file = out / "state.npz"
+    m = np.zeros_like(w)
+    v = np.zeros_like(w)
+    gen0, best_w, best_cost, steps = 0, w.copy(), math.inf, 0
+    if state_file.exists():
+        with np.load(state_file) as z:
+            w, m, v = z["w"], z["m"], z["v"]
+            gen0, best_w, best_cost, steps = int(z["gen"]), z["best_w"], float(z["best_cost"]), int(z["steps"])
+    val_seeds = list(range(VALIDATION_SEED, VALIDATION_SEED + cfg.validation_draws))
+    val_sc = fam.draws(val_seeds)
+    periodic = cfg.objective == "periodic"
+    if periodic:
+        pool_seeds = list(range(EVOLUTION_SEED + 100_000 * cfg.seed, EVOLUTION_SEED + 100_000 * cfg.seed + cfg.pool))
+        pool_sc = fam.draws(pool_seeds)
+        front_file = out / "periodic_front.npz"
+        if front_file.exists():
+            with np.load(front_file) as z:
+                front = {k: z[k] for k in z.files}
+        else:
+            front = periodic_fronts(pool_sc, pool_seeds)
+            atomic_write(front_file, lambda fh: np.savez(fh, **front))
+        val_front = periodic_fronts(val_sc, val_seeds)
+    else:
+        val_ref = _always(val_sc, val_seeds)
+
+    def cost_of(res, ref_or_front, cols=None):
+        if periodic:
+            return periodic_cost(res, ref_or_front, cols)
+        return objective(res, ref_or_front, cfg.alpha)
+
+    t0 = time.perf_counter()
+    b1, b2 = 0.9, 0.999
+    for g in range(gen0, cfg.generations):
+        gen_rng = np.random.default_rng([cfg.seed, g, 0xE5])
+        if periodic:  # this generation's draws: a sample of the pool, whose periodic fronts are known
+            cols = np.sort(gen_rng.choice(cfg.pool, size=min(cfg.draws, cfg.pool), replace=False))
+            seeds, scs = [pool_seeds[k] for k in cols], [pool_sc[k] for k in cols]
+        else:
+            first = EVOLUTION_SEED + 100_000 * cfg.seed + g * cfg.draws
+            seeds = list(range(first, first + cfg.draws))
+            scs = fam.draws(seeds)
+        eps = gen_rng.standard_normal((cfg.population, w.size))
+        cands = np.concatenate([w[None], w + cfg.sigma * eps, w - cfg.sigma * eps])
+        res = evaluate_population(cands, sizes, scs, seeds)
+        steps += res["agent_steps"]
+        cost = cost_of(res, front, cols) if periodic else cost_of(res, _always(scs, seeds))
+        ok = np.isfinite(cost)
+        finite = np.where(ok, cost, (cost[ok].max() + 1.0) if ok.any() else 0.0)  # a diverged copy ranks last
+        ranks = _centred_ranks(finite[1:])
+        plus, minus = ranks[: cfg.population], ranks[cfg.population :]
+        grad = ((plus - minus)[:, None] * eps).sum(axis=0) / (2 * cfg.population * cfg.sigma)
+        t = g + 1
+        m = b1 * m + (1 - b1) * grad
+        v = b2 * v + (1 - b2) * grad * grad
+        w = w - cfg.lr * (m / (1 - b1**t)) / (np.sqrt(v / (1 - b2**t)) + 1e-8)
+        row = {
+            "generation": g,
+            "train_cost": float(cost[0]),
+            "population_median": float(np.median(finite[1:])),
+            "agent_steps": steps,
+            "wall_s": round(time.perf_counter() - t0, 1),
+        }
+        if (g + 1) % cfg.validate_every == 0 or g + 1 == cfg.generations:
+            val = evaluate_population(w[None], sizes, val_sc, val_seeds)
+            steps += val["agent_steps"]
+            vc = float((cost_of(val, val_front, np.arange(len(val_sc))) if periodic else cost_of(val, val_ref))[0])
+            row["validation_cost"] = vc
+            if vc < best_cost:
+                best_cost, best_w = vc, w.copy()
+        state = {"w": w, "m": m, "v": v, "gen": g + 1, "best_w": best_w, "best_cost": best_cost, "steps": steps}
+        atomic_write(state_file, lambda fh, state=state: np.savez(fh, **state))
+        with open(out / "progress.jsonl", "a") as fh:
+            fh.write(json.dumps(row) + "\n")
+        if log:
+            log(json.dumps(row))
+    meta = {
+        "obs_normalization": "symlog",
+        "lam": cfg.alpha if not periodic else 0.0,  # the table's knob: the objective's α
+        "eta_max": 0.0,
+        "scenario": fam.name,
+        "family": fam.to_dict(),
+        "seed": cfg.seed,
+        "recipe": "evolution",
+        "evolution": asdict(cfg),
+        "validation_cost": best_cost,
+        "agent_steps": steps,
+        "wall_seconds_last_session": round(time.perf_counter() - t0, 1),
+    }
+    path = export_student(_two_logits(unflatten(best_w, sizes)), out / "policy.npz", meta)
+    return LearnedPolicy(path)

@@ -1,0 +1,112 @@
+"""The recipe that trains one local triggering policy for a whole scenario family (``etc-marl train-family``).
+
+Two stages, each resumable in its own folder under ``out``:
+
+1. ``out/dagger/`` — the privileged lookahead teacher (:mod:`etc_marl.baselines.teacher`) distilled into a
+   local MLP with DAgger (:mod:`etc_marl.learning.dagger`): a student that already broadcasts when the
+   transient calls for it. Skipped when ``init`` names a policy to start from.
+2. ``out/evolution/`` — that student fine-tuned with the evolution strategy of
+   :mod:`etc_marl.learning.evolution` on the family's own yardstick: on each training draw, its messages
+   against those the periodic schedule as good on that draw needs.
+
+The policy is ``out/policy.npz`` + ``out/policy.json`` (the evolution stage's best on the validation
+draws), a :class:`etc_marl.baselines.learned.LearnedPolicy`: local observation only, any team size.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from etc_marl.baselines.learned import LearnedPolicy
+from etc_marl.learning.dagger import DaggerConfig, distil
+from etc_marl.learning.evolution import EvolutionConfig, evolve
+from etc_marl.util.atomic import atomic_write
+
+__all__ = ["FamilyTrainConfig", "train_family"]
+
+
+@dataclass
+class FamilyTrainConfig:
+    """The family recipe's options (``etc-marl train-family``; docs/RESULTS.md reports what they gave)."""
+
+    out: str | None = None
+    """run folder (default results/train-FAMILY); resumes the stages already written"""
+    seed: int = 0
+    """seed of the training draws, the teacher's data and the search (the same seed gives the same policy)"""
+    init: str | None = None
+    """a broadcast-mode policy .npz to fine-tune instead of distilling the teacher first"""
+    kappa: float = 0.01
+    """the teacher's κ: a message must lower the team's lookahead P by this fraction"""
+    horizon: int = 40
+    """the teacher's lookahead in slots"""
+    dagger_iterations: int = 3
+    """DAgger iterations (the first runs the teacher itself)"""
+    dagger_draws: int = 12
+    """training draws per DAgger iteration"""
+    generations: int = 150
+    """generations of the evolution strategy"""
+    population: int = 8
+    """antithetic pairs per generation"""
+    draws: int = 8
+    """training draws per generation, sampled from the pool"""
+    pool: int = 64
+    """training draws whose periodic fronts the evolution stage measures against"""
+    sigma: float = 0.05
+    """the evolution strategy's perturbation (parameter units)"""
+    lr: float = 0.03
+    """the evolution strategy's Adam step size"""
+
+    def dagger(self) -> DaggerConfig:
+        return DaggerConfig(
+            kappa=self.kappa,
+            horizon=self.horizon,
+            iterations=self.dagger_iterations,
+            draws=self.dagger_draws,
+            pos_weight=1.0,
+            beta=0.0,
+            seed=self.seed,
+        )
+
+    def evolution(self, init: str) -> EvolutionConfig:
+        return EvolutionConfig(
+            objective="periodic",
+            generations=self.generations,
+            population=self.population,
+            draws=self.draws,
+            pool=self.pool,
+            sigma=self.sigma,
+            lr=self.lr,
+            seed=self.seed,
+            init=init,
+        )
+
+    def __post_init__(self) -> None:
+        self.dagger()  # each stage validates its own fields, naming them
+        self.evolution(self.init or "")
+
+
+def train_family(family_spec, cfg: FamilyTrainConfig | None = None, log=print) -> LearnedPolicy:
+    """Run the recipe (module docstring) on ``family_spec``; returns the exported policy."""
+    from etc_marl.analysis.family_compare import as_family
+    from etc_marl.util.paths import path_component
+
+    cfg = cfg or FamilyTrainConfig()
+    fam = as_family(family_spec)
+    out = Path(cfg.out or f"results/train-{path_component(fam.name)}")
+    out.mkdir(parents=True, exist_ok=True)
+    init = cfg.init
+    if init is None:
+        student = distil(fam, out / "dagger", cfg.dagger(), log=log)
+        init = str(student.path)
+    policy = evolve(fam, out / "evolution", cfg.evolution(init), log=log)
+    for suffix in (".npz", ".json"):
+        shutil.copyfile(policy.path.with_suffix(suffix), (out / "policy").with_suffix(suffix))
+    side = out / "policy.json"
+    meta = json.loads(side.read_text())
+    meta["recipe"] = "family: dagger + evolution" if cfg.init is None else "family: evolution"
+    meta["family_config"] = asdict(cfg)
+    atomic_write(side, json.dumps(meta, indent=2))
+    return LearnedPolicy(out / "policy.npz")

@@ -1,0 +1,154 @@
+"""The privileged lookahead teacher, DAgger and the evolution strategy: contracts and determinism."""
+
+import json
+
+import numpy as np
+import pytest
+
+from etc_marl.analysis.episodes import run
+from etc_marl.analysis.family_compare import run_draws
+from etc_marl.baselines.learned import LearnedPolicy
+from etc_marl.baselines.teacher import LookaheadTeacher, agent_potentials
+from etc_marl.core.simulator import BatchSimulator
+from etc_marl.scenario.families import family
+from etc_marl.scenario.family import Family
+
+
+def small_family(T=0.4, N=(4, 5)) -> Family:
+    """di-formation-family with short horizons and small teams (cheap enough for tests)."""
+    d = family("di-formation-family").to_dict()
+    d["T"] = T
+    d["formation"] = {"polygon": {"N": list(N), "side": 2.0}}
+    d["name"] = "small-di"
+    return Family.from_dict(d)
+
+
+def test_agent_potentials_add_up_to_P():
+    draws = [sc for sc in family("di-formation-family").draws(range(30)) if sc.N == 7][:3]
+    sim = BatchSimulator(draws)
+    sim.reset(seed=[1, 2, 3])
+    sim.step(np.zeros((3, 7), dtype=bool))
+    Pi = agent_potentials(sim)
+    assert Pi.shape == (3, 7) and np.all(Pi >= 0)
+    np.testing.assert_allclose(Pi.sum(axis=1), sim.P, rtol=1e-12)
+
+
+def test_teacher_gain_is_the_lookahead_it_claims():
+    """gain_i = 1 − J_i/J_0, recomputed by hand from two explicit copies of the episode."""
+    sim = BatchSimulator("di-formation", num_episodes=1)
+    sim.reset(seed=3)
+    for _ in range(15):
+        sim.step(np.zeros((1, 6), dtype=bool))
+    before = (sim.slots.copy(), sim.X.copy())
+    t = LookaheadTeacher(0.01, horizon=7, continuation="never")
+    t.bind(sim)
+    t.reset(1, sim.scenario, 3)
+    gain = t.gains()
+    for i in (0, 4):
+        J = []
+        for who in (None, i):
+            c = BatchSimulator("di-formation", num_episodes=1)
+            c.reset(seed=0)
+            c.copy_episodes([0], sim, [0])
+            total = 0.0
+            for h in range(7):
+                bc = np.zeros((1, 6), dtype=bool)
+                if h == 0 and who is not None:
+                    bc[0, who] = True
+                c.step(bc)
+                total += c.P[0]
+            J.append(total)
+        assert gain[0, i] == pytest.approx(1.0 - J[1] / J[0], rel=1e-12, abs=1e-15)
+    # deciding did not move the episode itself
+    np.testing.assert_array_equal(sim.slots, before[0])
+    np.testing.assert_array_equal(sim.X, before[1])
+
+
+def test_teacher_is_deterministic_and_trades_messages_for_error():
+    seeds = [1_000_000, 1_000_001]
+    a = run(LookaheadTeacher(0.01, 20, "never"), "di-formation", seeds)
+    b = run(LookaheadTeacher(0.01, 20, "never"), "di-formation", seeds)
+    assert [r.messages for r in a] == [r.messages for r in b]
+    assert [r.P_T for r in a] == [r.P_T for r in b]
+    cheap = run(LookaheadTeacher(0.1, 20, "never"), "di-formation", seeds)
+    assert sum(r.messages for r in cheap) < sum(r.messages for r in a)  # a larger κ sends fewer messages
+    never = run("never", "di-formation", seeds)
+    assert all(r.P_T < n.P_T for r, n in zip(a, never, strict=True))  # and its messages are worth sending
+
+
+def test_teacher_runs_over_mixed_draws_like_one_at_a_time():
+    fam = small_family()
+    scs = [sc for sc in fam.draws(range(20)) if sc.N == 4][:3]
+    seeds = [7, 8, 9]
+    batched = run_draws(LookaheadTeacher(0.01, 10, "never"), scs, seeds)
+    single = run_draws(LookaheadTeacher(0.01, 10, "never"), scs, seeds, batch="loop")
+    assert [r.messages for r in batched] == [r.messages for r in single]
+    assert [r.P_T for r in batched] == [r.P_T for r in single]
+
+
+def test_teacher_refuses_to_run_unbound_and_bad_arguments():
+    t = LookaheadTeacher()
+    with pytest.raises(RuntimeError, match="privileged: bind"):
+        t.reset(1, family("di-formation-family").draw(0), 0)
+    for kw, match in (
+        ({"kappa": 1.0}, "kappa: got 1.0"),
+        ({"kappa": -0.1}, "kappa"),
+        ({"horizon": 0}, "horizon: got 0"),
+        ({"continuation": "sometimes"}, "continuation: got 'sometimes'"),
+        ({"cost": "global"}, "cost: got 'global'"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            LookaheadTeacher(**kw)
+
+
+def test_evolution_is_deterministic_resumes_and_runs_on_another_N(tmp_path):
+    from etc_marl.learning.evolution import EvolutionConfig, evolve
+
+    fam = small_family(T=0.3)
+    cfg = EvolutionConfig(generations=2, population=2, draws=2, validate_every=1, validation_draws=2, hidden=(4,))
+    p1 = evolve(fam, tmp_path / "a", cfg, log=None)
+    p2 = evolve(fam, tmp_path / "b", EvolutionConfig(**{**cfg.__dict__, "generations": 1}), log=None)
+    p2 = evolve(fam, tmp_path / "b", EvolutionConfig(**{**cfg.__dict__}), log=None)  # resumes from generation 1
+    for (W1, b1), (W2, b2) in zip(p1.layers, p2.layers, strict=True):
+        np.testing.assert_array_equal(W1, W2)
+        np.testing.assert_array_equal(b1, b2)
+    meta = json.loads((tmp_path / "a" / "policy.json").read_text())
+    assert meta["recipe"] == "evolution" and meta["scenario"] == "small-di"
+    # trained on N in {4, 5}; runs on a team of 9 (the local observation does not depend on N)
+    big = small_family(T=0.3, N=(9, 9)).draw(0)
+    rec = run_draws(LearnedPolicy(tmp_path / "a" / "policy.npz"), [big], [5])[0]
+    assert rec.messages >= big.N and np.isfinite(rec.P_T)
+    with pytest.raises(ValueError, match="another family or config"):
+        evolve(fam, tmp_path / "a", EvolutionConfig(**{**cfg.__dict__, "alpha": 1.0}), log=None)
+
+
+def test_evolution_config_errors_name_the_field():
+    from etc_marl.learning.evolution import EvolutionConfig
+
+    for kw, match in (({"population": 0}, "population: got 0"), ({"sigma": -1.0}, "sigma: got -1.0")):
+        with pytest.raises(ValueError, match=match):
+            EvolutionConfig(**kw)
+
+
+def test_dagger_is_deterministic_and_numpy_student_equals_torch(tmp_path):
+    torch = pytest.importorskip("torch")
+    from etc_marl.learning.dagger import DaggerConfig, distil
+
+    fam = small_family(T=0.3)
+    cfg = DaggerConfig(iterations=2, draws=2, horizon=5, epochs=2, hidden=(8,))
+    a = distil(fam, tmp_path / "a", cfg, log=None)
+    b = distil(fam, tmp_path / "b", cfg, log=None)
+    for (W1, b1), (W2, b2) in zip(a.layers, b.layers, strict=True):
+        np.testing.assert_array_equal(W1, W2)
+        np.testing.assert_array_equal(b1, b2)
+    # the exported numpy actor against the same weights in torch
+    x = np.random.default_rng(0).normal(size=(50, a.layers[0][0].shape[1]))
+    h = torch.from_numpy(x)
+    for W, bias in a.layers[:-1]:
+        h = torch.tanh(h @ torch.from_numpy(W).T + torch.from_numpy(bias))
+    W, bias = a.layers[-1]
+    logits = (h @ torch.from_numpy(W).T + torch.from_numpy(bias)).numpy()
+    np.testing.assert_allclose(a.head(x), logits, atol=1e-6)
+    assert (
+        a.action_mode == "broadcast" and json.loads((tmp_path / "a" / "policy.json").read_text())["recipe"] == "dagger"
+    )
