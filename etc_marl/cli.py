@@ -717,7 +717,7 @@ def train_family_cmd(args: argparse.Namespace) -> int:
             "(train a policy for one scenario with etc-marl train)"
         )
     _check_out("--out", args.out)
-    cfg = config_from_args(FamilyTrainConfig, args, style=_FLAG_STYLE)
+    cfg = config_from_args(FamilyTrainConfig(), args, style=_FLAG_STYLE)
     pol = train_family(fam, cfg)
     meta = pol.meta
     print(

@@ -152,3 +152,72 @@ def test_dagger_is_deterministic_and_numpy_student_equals_torch(tmp_path):
     assert (
         a.action_mode == "broadcast" and json.loads((tmp_path / "a" / "policy.json").read_text())["recipe"] == "dagger"
     )
+
+
+def test_family_compare_marks_the_teacher_and_judges_learned_points_against_all_baselines(monkeypatch):
+    import etc_marl.analysis.family_compare as fc
+
+    monkeypatch.setattr(fc, "TEACHER_KAPPAS", (0.01,))
+    monkeypatch.setattr(fc, "TEACHER_HORIZON", 5)
+    res = fc.run_family_compare(small_family(T=0.3), ["analytic", "periodic", "teacher"], 3, progress=False)
+    kinds = [s.policy for s in res.summaries]
+    assert "teacher" in kinds
+    assert "privileged" in fc.table(res)
+    j = kinds.index("teacher")
+    best = res.verdicts.best[j]  # the cheapest baseline as good on each draw: analytic points may be it
+    allowed = {k for k in fc.ALL_BASELINES if k != "teacher"}
+    assert all(kinds[b] in allowed for b in best if b >= 0)
+    # an analytic point is still measured against the non-event-triggered baselines only
+    a = kinds.index("analytic")
+    assert all(kinds[b] in fc.BASELINES for b in res.verdicts.best[a] if b >= 0)
+
+
+def test_periodic_cost_is_the_log_ratio_to_the_periodic_schedule_as_good():
+    from etc_marl.learning.evolution import EvolutionConfig, periodic_cost
+
+    # one draw, a synthetic periodic front: messages 10 … 1000, errors falling as messages⁻¹
+    m = np.array([10.0, 100.0, 1000.0])
+    front = {"messages": m[:, None], "P_T": (100.0 / m)[:, None], "P_tail": (200.0 / m)[:, None]}
+    cols = np.array([0])
+
+    def res(messages, pt, ptail):
+        return {
+            "messages": np.array([[messages]]),
+            "P_T": np.array([[pt]]),
+            "P_tail": np.array([[ptail]]),
+            "diverged": np.array([[False]]),
+        }
+
+    # as good as the 100-message schedule with 50 messages: half its messages (up to the 2 % tolerance)
+    c = periodic_cost(res(50.0, 1.0, 2.0), front, cols)[0]
+    assert c == pytest.approx(np.log(50.0 / (100.0 / 1.02)), rel=1e-9)
+    # better than always with 500 messages: measured against always's 1000
+    assert periodic_cost(res(500.0, 0.01, 0.02), front, cols)[0] == pytest.approx(np.log(0.5))
+    # held at max_error × always's P: 2·log of the excess is added for each of P_T and P_tail
+    capped = periodic_cost(res(50.0, 1.0, 2.0), front, cols, max_error=5.0)[0]
+    assert capped == pytest.approx(c + 2 * np.log(1.0 / 0.5) + 2 * np.log(2.0 / 1.0), rel=1e-9)
+    diverged = res(50.0, 1.0, 2.0)
+    diverged["diverged"][0, 0] = True
+    assert periodic_cost(diverged, front, cols)[0] == np.inf
+    with pytest.raises(ValueError, match="max_error: got 0.5"):
+        EvolutionConfig(max_error=0.5)
+    with pytest.raises(ValueError, match="objective: got 'best'"):
+        EvolutionConfig(objective="best")
+
+
+def test_train_family_cli_runs_the_recipe_and_refuses_a_plain_scenario(tmp_path, capsys):
+    pytest.importorskip("torch")
+    from etc_marl.cli import main
+
+    fam_file = tmp_path / "small.json"
+    fam_file.write_text(json.dumps(small_family(T=0.3).to_dict()))
+    out = tmp_path / "run"
+    argv = ["train-family", "--scenario", str(fam_file), "--out", str(out), "--horizon", "3"]
+    argv += ["--dagger-iterations", "1", "--dagger-draws", "1", "--generations", "1", "--population", "1"]
+    assert main([*argv, "--draws", "1", "--pool", "2"]) == 0
+    meta = json.loads((out / "policy.json").read_text())
+    assert meta["recipe"] == "family: dagger + evolution" and meta["family"] == small_family(T=0.3).to_dict()
+    assert (out / "dagger" / "policy.npz").exists() and (out / "evolution" / "progress.jsonl").exists()
+    assert "policy written to" in capsys.readouterr().out
+    assert main(["train-family", "--scenario", "di-formation", "--out", str(tmp_path / "x")]) == 2
+    assert "train-family takes a family" in capsys.readouterr().err

@@ -59,6 +59,7 @@ class EvolutionConfig:
     objective: str = "periodic"  # "periodic": log(messages / periodic's as good), "tradeoff": C(w) with α
     alpha: float = 0.5  # "tradeoff": weight of log P (P_T and P_tail each) against log messages in C(w)
     pool: int = 48  # "periodic": the fixed training draws (periodic front run once), sampled per generation
+    max_error: float | None = None  # "periodic": P_T and P_tail above this × always's on a draw are penalised
     generations: int = 60
     population: int = 12  # antithetic pairs per generation (2·population copies)
     draws: int = 8  # training draws per generation
@@ -71,6 +72,10 @@ class EvolutionConfig:
     init: str | None = None  # a LearnedPolicy .npz (broadcast mode) to start from, e.g. a DAgger student
 
     def __post_init__(self) -> None:
+        if self.max_error is not None and not (
+            isinstance(self.max_error, int | float) and math.isfinite(self.max_error) and self.max_error >= 1
+        ):
+            raise ValueError(f"max_error: got {self.max_error!r}, expected None or a number >= 1 (× always's P)")
         if self.objective not in OBJECTIVES:
             raise ValueError(f"objective: got {self.objective!r}, expected one of {OBJECTIVES}")
         for name in ("generations", "population", "draws", "validate_every", "validation_draws", "pool"):
@@ -186,11 +191,13 @@ def periodic_fronts(scenarios: Sequence[Scenario], seeds: Sequence[int]) -> dict
     }
 
 
-def periodic_cost(res: dict, front: dict, cols: np.ndarray) -> np.ndarray:
+def periodic_cost(res: dict, front: dict, cols: np.ndarray, max_error: float | None = None) -> np.ndarray:
     """Per copy [C]: the mean over draws of log(messages / the messages periodic needs to be as good on the
     draw) — P_T and P_tail each within RTOL (family_compare.periodic_budget, log-log between the schedules
     of ``front``'s columns ``cols``). A copy better than always on a draw is measured against always's
-    messages; a diverged one costs +inf."""
+    messages; a diverged one costs +inf. With ``max_error``, 2·log(P/(max_error·P_always)) is added for each
+    of P_T and P_tail above that level (the search is held at a useful point of the front instead of its
+    cheap end, where the ratio to periodic is easiest to win)."""
     from etc_marl.analysis.family_compare import RTOL, periodic_budget
 
     C, D = res["messages"].shape
@@ -203,6 +210,10 @@ def periodic_cost(res: dict, front: dict, cols: np.ndarray) -> np.ndarray:
                 continue
             budget, _ = periodic_budget(m, errs, np.array([res["P_T"][c, d], res["P_tail"][c, d]]) * (1.0 + RTOL))
             out[c, d] = math.log(res["messages"][c, d] / (budget if math.isfinite(budget) else m.max()))
+            if max_error is not None:
+                for key in ("P_T", "P_tail"):
+                    over = math.log(res[key][c, d] / (max_error * front[key][-1, col]))  # the last schedule: always
+                    out[c, d] += 2.0 * max(0.0, over)
     return out.mean(axis=1)
 
 
@@ -285,7 +296,7 @@ def evolve(
 
     def cost_of(res, ref_or_front, cols=None):
         if periodic:
-            return periodic_cost(res, ref_or_front, cols)
+            return periodic_cost(res, ref_or_front, cols, cfg.max_error)
         return objective(res, ref_or_front, cfg.alpha)
 
     t0 = time.perf_counter()

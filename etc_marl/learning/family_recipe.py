@@ -54,6 +54,8 @@ class FamilyTrainConfig:
     """training draws per generation, sampled from the pool"""
     pool: int = 64
     """training draws whose periodic fronts the evolution stage measures against"""
+    max_error: float | None = None
+    """hold the policy at P_T, P_tail ≤ this × always-broadcast's on each draw (penalised above; default: none)"""
     sigma: float = 0.05
     """the evolution strategy's perturbation (parameter units)"""
     lr: float = 0.03
@@ -77,6 +79,7 @@ class FamilyTrainConfig:
             population=self.population,
             draws=self.draws,
             pool=self.pool,
+            max_error=self.max_error,
             sigma=self.sigma,
             lr=self.lr,
             seed=self.seed,

@@ -60,6 +60,9 @@ def select_shipped(scenario: Scenario | str | Path) -> tuple[list[Path], list[tu
         except json.JSONDecodeError as err:
             skipped.append((npz, f"its sidecar is not valid JSON ({err})"))
             continue
+        if "family" in meta:  # trained on a family, not a scenario: select_shipped_family picks it
+            skipped.append((npz, "a family policy (compare it over its family: --scenario FAMILY)"))
+            continue
         why = "no weights file beside the sidecar" if not npz.exists() else incompatibility(meta, sc)
         if why is None:
             fit.append(npz)

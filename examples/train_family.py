@@ -1,0 +1,58 @@
+"""Reproduce the shipped family policies (etc_marl/baselines/shipped/FAMILY-local*.npz).
+
+    python examples/train_family.py [--only FAMILY ...] [--out runs/family] [--ship]
+
+One local triggering policy per family, trained by the family recipe (``etc-marl train-family``,
+etc_marl.learning.family_recipe; docs/DECISIONS.md D45, D46):
+
+* ``di-formation-family``: the lookahead teacher distilled with DAgger into an MLP (``OUT/dagger/``),
+  then the evolution strategy against the periodic schedule as good on each training draw;
+  ``di-formation-family-local-cap3``: the same search held at P ≤ 3 × always-broadcast's on each draw
+  (``--max-error 3``), a point of the front a user would deploy.
+* ``ss-formation-family`` and ``ss-gusts``: the evolution strategy started from the DI family's DAgger
+  student (``--init``): the teacher on the ship costs 3× the DI's, and the observation is normalised, so
+  the DI student is a usable start.
+
+The exact command, seed, agent-steps and wall time are in each policy's sidecar (NAME.json). With --ship the
+results are copied into etc_marl/baselines/shipped/, where ``etc-marl compare --scenario FAMILY`` finds them.
+Needs the rl extra (torch, for the DAgger fit): pip install torch==2.13.0 ".[rl]".
+"""
+
+import argparse
+import shutil
+from pathlib import Path
+
+from etc_marl.cli import main as cli
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = ROOT / "etc_marl" / "baselines" / "shipped"
+
+# name → (family, extra flags); the DI run comes first: the others start from its DAgger student
+RUNS = {
+    "di-formation-family-local": ("di-formation-family", []),
+    "di-formation-family-local-cap3": ("di-formation-family", ["--max-error", "3", "--init", "{di}/dagger/policy.npz"]),
+    "ss-formation-family-local": ("ss-formation-family", ["--init", "{di}/dagger/policy.npz"]),
+    "ss-gusts-local": ("ss-gusts", ["--init", "{di}/dagger/policy.npz"]),
+}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--only", nargs="*", choices=list(RUNS), help="the policies to train (default: all)")
+    ap.add_argument("--out", default="runs/family", help="parent folder of the runs")
+    ap.add_argument("--ship", action="store_true", help="copy the results into etc_marl/baselines/shipped/")
+    args = ap.parse_args()
+    out = Path(args.out)
+    di = out / "di-formation-family-local"
+    for name in args.only or list(RUNS):
+        fam, extra = RUNS[name]
+        run = out / name
+        flags = [x.format(di=di) for x in extra]
+        cli(["train-family", "--scenario", fam, "--out", str(run), *flags])
+        if args.ship:
+            for suffix in (".npz", ".json"):
+                shutil.copyfile(run / f"policy{suffix}", SHIPPED / f"{name}{suffix}")
+
+
+if __name__ == "__main__":
+    main()
