@@ -75,7 +75,7 @@ from etc_marl.analysis.compare import (
 )
 from etc_marl.analysis.evaluation import Summary, summarize
 from etc_marl.analysis.metrics import EpisodeRecord
-from etc_marl.baselines import Always, RandomRate
+from etc_marl.baselines import Always, Never, Periodic, RandomRate, RelativeThreshold
 from etc_marl.baselines.base import Policy
 from etc_marl.baselines.teacher import LookaheadTeacher, bind_privileged
 from etc_marl.core.metrics import p_tail, r_com, r_com_excl_t0
@@ -117,11 +117,16 @@ RTOL = 0.02
 BASELINES = ("always", "periodic", "static", "relative", "random")
 #: a learned or privileged point is measured against every rule a user could deploy instead, the
 #: event-triggered ones (analytic over η, dynamic over θ) included
-ALL_BASELINES = (*BASELINES, "analytic", "dynamic")
+ALL_BASELINES = (*BASELINES, "analytic", "dynamic", "never")
 JUDGED_AGAINST_ALL = ("learned", "teacher")
 #: the privileged lookahead teacher's points (``policies`` naming "teacher"; not in the default list:
 #: it costs (N + 1)·H times an episode): κ at H = 40 slots, no broadcast in the lookahead, the team's P
 TEACHER_KAPPAS = (0.003, 0.01, 0.03)
+#: sparser baseline points, run when learned or teacher points are compared: such a point may send fewer
+#: messages than the sparsest point of the regular grids, and must then meet baselines at its own budget (a
+#: period beyond a draw's horizon broadcasts at t = 0 only there, as "never" does)
+SPARSE_PERIODS = (200, 250, 300, 400, 500)
+SPARSE_RELATIVE_SIGMAS = (100.0, 300.0, 1000.0)
 TEACHER_HORIZON = 40
 #: the periodic schedules ("always" is period 1)
 PERIODIC = ("always", "periodic")
@@ -459,6 +464,9 @@ def draw_verdicts(summaries: Sequence[Summary], keys: Sequence[str], rtol: float
     # "always" is period 1: one kind with the periodic points, so neither is measured against the other
     kind = ["periodic" if k in PERIODIC else k for k in kinds]
     per = np.array([k == "periodic" for k in kind])
+    # learned and teacher points may sit below the sparsest period: "never" (t = 0 only, period ∞) bounds the
+    # periodic front there, so that a policy worse than every period is not credited with a floor budget
+    per_all = per | np.array([k == "never" for k in kinds])
     for j in range(P):
         against = ALL_BASELINES if kinds[j] in JUDGED_AGAINST_ALL else BASELINES
         base = np.array([k in against and kind[i] != kind[j] for i, k in enumerate(kinds)])
@@ -466,7 +474,7 @@ def draw_verdicts(summaries: Sequence[Summary], keys: Sequence[str], rtol: float
         if kind[j] == "periodic":
             continue
         for d in np.flatnonzero(m["ok"][j]):
-            q = per & m["ok"][:, d]
+            q = (per_all if kinds[j] in JUDGED_AGAINST_ALL else per) & m["ok"][:, d]
             budget, floor = periodic_budget(m["messages"][q, d], errs[:, q, d], errs[:, j, d] * (1.0 + rtol))
             out.periodic[j, d], out.periodic_floor[j, d] = budget, floor
             out.ratio_periodic[j, d] = m["messages"][j, d] / budget if math.isfinite(budget) else math.nan
@@ -593,6 +601,12 @@ def run_family_compare(
             for k in TEACHER_KAPPAS
         ]
     learned = list(learned or []) if "learned" in names else []
+    if learned or with_teacher:  # the bound of the periodic front below its sparsest period (draw_verdicts)
+        grid.append(("never", Never))
+        if "periodic" in names:
+            grid += [(f"periodic:{k}", lambda k=k: Periodic(k)) for k in SPARSE_PERIODS]
+        if "relative" in names:
+            grid += [(f"relative:{v:g}", lambda v=v: RelativeThreshold(v)) for v in SPARSE_RELATIVE_SIGMAS]
     tags = learned_tags(learned)
     n_random = len([g for g in grid if g[0].startswith("analytic")]) if "random" in names else 0
     cache, bar = open_points(outdir, resume, log, len(grid) + n_random + len(learned), f"compare {fam.name}", progress)
