@@ -7,6 +7,7 @@ communication triggering conditions of Theorem 1.
 """
 
 from etc_marl.core.simulator import BatchSimulator, StepResult
+from etc_marl.core.threads import get_num_threads, set_num_threads
 from etc_marl.scenario import PRESETS, Scenario, ScenarioError, load_scenario, preset, resolve_scenario
 
 __all__ = [
@@ -15,9 +16,11 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "StepResult",
+    "get_num_threads",
     "load_scenario",
     "preset",
     "resolve_scenario",
+    "set_num_threads",
 ]
 __version__ = "0.1.0"
 

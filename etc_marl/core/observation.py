@@ -17,10 +17,13 @@ can still be decided from the normalised observation exactly. ``"none"`` leaves 
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from numba import njit, prange
 
 from etc_marl.core import layout as state_layout  # this module's own layout() is the observation's
+from etc_marl.core import threads
 from etc_marl.core.action_maps import inverse_symlog
 from etc_marl.core.layout import LHS1, LHS2, RHS1, RHS2
 
@@ -135,7 +138,7 @@ def local_observations(sim, normalization: str = "symlog", out: np.ndarray | Non
     else:
         qs, qsd_full = sim.reference()
         qsd = qsd_full[:, 0]
-    fill = _fill_parallel if sim.B >= 64 else _fill
+    fill = functools.partial(threads.run_threaded, _fill_parallel) if threads.use_threaded(sim.B) else _fill
     fill(
         sim.X,
         sim.gbar,

@@ -43,13 +43,14 @@ depend only on its seed, so a batch equals B single episodes bit for bit.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from etc_marl.core import disturbances, layout
+from etc_marl.core import disturbances, layout, threads
 from etc_marl.core import kernels as kn
 from etc_marl.core.estimators import ESTIMATOR_ID
 from etc_marl.core.formation import Graph, Graphs
@@ -65,8 +66,6 @@ __all__ = ["SHARED_FIELDS", "BatchSimulator", "StepResult", "check_same_system",
 DEFAULT_BOUND = 1e6
 #: Slots of perturbations drawn per episode at a time (any value gives the same draws).
 _CHUNK = 64
-#: Below this many episodes the serial kernel beats the threaded one.
-_PARALLEL_MIN_B = 8
 #: The scenario fields the episodes of one batch share (D32), besides every ``perturbation`` field but ``dmax``.
 SHARED_FIELDS = ("model", "N", "dt", "substeps", "estimator", "gains", "trigger", "reference")
 _UNKNOWN = object()  # BatchSimulator._uniform before the episodes' scenarios were compared
@@ -137,7 +136,8 @@ class BatchSimulator:
         scenario: a Scenario, preset name or scenario file; or a sequence of them, one per episode (B = its
             length), which must agree in the fields one batch shares (:func:`check_same_system`).
         num_episodes: B (default: 1, or the sequence's length).
-        parallel: use the threaded kernel (default: when B ≥ 8).
+        parallel: use the threaded kernel (default: when B ≥ 256 and more than one thread is allowed,
+            etc_marl.core.threads).
         bound: |state| beyond which an episode is ended as diverged.
     """
 
@@ -207,8 +207,9 @@ class BatchSimulator:
             substeps=int(sc.substeps),
             bound=float(bound),
         )
-        self.parallel = B >= _PARALLEL_MIN_B if parallel is None else bool(parallel)
-        self._kernel = kn.slot_parallel if self.parallel else kn.slot_serial
+        self.parallel = threads.use_threaded(B) if parallel is None else bool(parallel)
+        # the threaded kernel runs with etc_marl.set_num_threads' count and leaves torch's alone (core.threads)
+        self._kernel = functools.partial(threads.run_threaded, kn.slot_parallel) if self.parallel else kn.slot_serial
         self.dt = sc.dt
         # each agent's D_max [B, N]: the episode's level (the scenario's unless reset(dmax=...) gives another, e.g.
         # domain randomisation) times the scenario's per-agent factors perturbation.levels
