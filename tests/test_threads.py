@@ -156,3 +156,23 @@ def test_threaded_with_one_thread_equals_serial_bit_for_bit(monkeypatch):
     threads.set_num_threads(None)
     for X, m in runs[1:]:
         assert np.array_equal(X, runs[0][0]) and np.array_equal(m, runs[0][1])
+
+
+def test_one_compiled_signature_for_every_batch_size_and_model():
+    # a fresh install compiles each specialisation (≈ 15 s for slot_serial): B = 1 used to pass a read-only
+    # reference-parameter array (a broadcast view), a second type
+    r = _run(
+        """
+from etc_marl.core import kernels as kn
+from etc_marl.core.reference import reference_rows
+from etc_marl.envs import formation_v0
+for name, B in (("di-formation", 1), ("di-formation", 3), ("ss-formation", 1), ("di-tracking", 2)):
+    sim = BatchSimulator(name, B)
+    sim.reset(seed=0)
+    sim.step(sim.trigger())
+env = formation_v0.parallel_env()
+env.reset(seed=0)
+report(signatures=len(kn.slot_serial.signatures), writeable=bool(reference_rows(None, 1)[1].flags.writeable))
+"""
+    )
+    assert r["signatures"] == 1 and r["writeable"]

@@ -239,7 +239,9 @@ def reference_params(reference) -> tuple[int, np.ndarray]:
 def reference_rows(reference, B: int) -> tuple[int, np.ndarray]:
     """(mode id, RP [B, N_PARAMS]): :func:`reference_params` with its row repeated for B episodes."""
     mode, row = reference_params(reference)
-    return mode, np.ascontiguousarray(np.broadcast_to(row, (B, N_PARAMS)))
+    # a writeable copy for every B: ascontiguousarray returns B = 1's broadcast view itself (read-only), a second
+    # type for the compiled kernels, which then compiled twice (≈ 15 s each on a fresh install)
+    return mode, np.repeat(np.asarray(row, dtype=np.float64)[None, :], B, axis=0)
 
 
 @njit(cache=True)
