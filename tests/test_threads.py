@@ -60,6 +60,7 @@ report()
 
 def test_a_small_batch_runs_serially_without_numba_threads():
     # B = 64 (e.g. SB3's vector env of 64 episodes): the old default ran the threaded kernel from B = 8 on
+    assert 64 < threads.THREADED_MIN_B <= 1024
     r = _run(
         """
 sim = BatchSimulator("di-formation", 64)
@@ -77,7 +78,7 @@ report(parallel=sim.parallel)
 def test_the_threaded_kernel_leaves_torchs_thread_count_alone():
     r = _run(
         """
-sim = BatchSimulator("di-formation", 256)
+sim = BatchSimulator("di-formation", 1024)
 sim.reset(seed=0)
 sim.step(sim.trigger())
 from etc_marl.core.observation import local_observations
@@ -95,7 +96,7 @@ def test_one_thread_means_the_serial_kernel_whatever_b(how):
     r = _run(
         call
         + """
-sim = BatchSimulator("di-formation", 512)
+sim = BatchSimulator("di-formation", 2048)
 sim.reset(seed=0)
 sim.step(sim.trigger())
 report(parallel=sim.parallel, n=etc_marl.get_num_threads())

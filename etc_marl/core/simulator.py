@@ -136,7 +136,7 @@ class BatchSimulator:
         scenario: a Scenario, preset name or scenario file; or a sequence of them, one per episode (B = its
             length), which must agree in the fields one batch shares (:func:`check_same_system`).
         num_episodes: B (default: 1, or the sequence's length).
-        parallel: use the threaded kernel (default: when B ≥ 256 and more than one thread is allowed,
+        parallel: use the threaded kernel (default: when B ≥ 1024 and more than one thread is allowed,
             etc_marl.core.threads).
         bound: |state| beyond which an episode is ended as diverged.
     """

@@ -2,10 +2,12 @@
 
 A library must not take over its process's threads (a training loop's torch threads, Ray's workers). So:
 
-- Batches below :data:`THREADED_MIN_B` episodes (a single environment, an SB3 vector env of 64) run the serial
-  kernel, which never starts numba's threading layer. On this project's 2-core machine, shared with other jobs,
-  the threaded kernel was slower than the serial one at B ≤ 512 and burned up to 16× the CPU time per
-  agent-slot (docs/PERFORMANCE.md, "Threads"): its workers spin at the barrier while a core is taken.
+- Batches below :data:`THREADED_MIN_B` episodes (a single environment, an SB3 vector env of 64, an evaluation's
+  seeds) run the serial kernel, which never starts numba's threading layer. On this project's 2-core machine
+  shared with other jobs (load average 5-8), the threaded kernel was slower than the serial one at every B
+  up to 4096 (0.04x at B = 64, 0.5x at 1024, 0.8x at 4096) and burned up to 25x the CPU time per agent-slot:
+  each slot waits for the second thread to be scheduled (docs/PERFORMANCE.md, "Threads that behave"); on
+  idle cores it is about 2x faster from B = 1024 on.
 - Larger batches run the threaded kernel with :func:`get_num_threads` threads: the value given to
   :func:`set_num_threads`, else the environment variable ``ETC_MARL_NUM_THREADS``, else numba's maximum
   (``NUMBA_NUM_THREADS``, the number of cores). With 1 the serial kernel is used whatever B.
@@ -33,7 +35,7 @@ __all__ = ["ENV_VAR", "THREADED_MIN_B", "get_num_threads", "run_threaded", "set_
 #: The environment variable read when :func:`set_num_threads` was not called.
 ENV_VAR = "ETC_MARL_NUM_THREADS"
 #: From this many episodes on a batch runs the threaded kernel (if more than one thread is allowed).
-THREADED_MIN_B = 256
+THREADED_MIN_B = 1024
 
 _count: int | None = None  # set_num_threads' value, or the environment's once read
 
