@@ -4,9 +4,9 @@
    included) beside PettingZoo MPE's simple spread ``parallel_env(N=6)`` (random actions, episodes of the same
    length) when mpe2 is installed: ``mpe2.simple_spread_v4`` (mpe2 >= 1.2) or ``mpe2.simple_spread_v3``
    (earlier), the output says which ran. Target: ≥ 10× MPE.
-2. ``SharedPolicyVecEnv`` agent-steps/s at B = 256 and 1024 (B·N sub-envs, random actions, autoresets
-   included), beside the BatchSimulator alone with the same decisions (the env's overhead). Target: ≥ 2 M
-   agent-steps/s.
+2. ``SharedPolicyVecEnv`` agent-steps/s at B = 64, 256 and 1024 (B·N sub-envs, random actions, autoresets
+   included), wall and per CPU second, beside the BatchSimulator alone with the same decisions (the env's
+   overhead). Target: ≥ 3 M agent-steps/s at B = 1024.
 3. stable-baselines3 PPO fps (``model.learn`` timesteps / wall s, torch.set_num_threads(1)) on
    ``SharedPolicyVecEnv`` (B = 64: 384 sub-envs) beside PPO on the SuperSuit path of the same ParallelEnv
    (``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1(..., base_class="stable_baselines3")``, 64
@@ -15,8 +15,8 @@
    SuperSuit's ConcatVecEnv has no ``seed()``, so ``PPO(..., seed=0)`` fails on that path; it is then run
    without a seed and the output says so.
 
-Run: ``python benchmarks/bench_envs.py [--quick] [--json]``. The machine's load average is printed before
-and after: other jobs on the machine lower every figure.
+Run: ``python benchmarks/bench_envs.py [--quick] [--json] [--only shared]`` (``--only shared``: part 2 alone).
+The machine's load average is printed before and after: other jobs on the machine lower every figure.
 """
 
 from __future__ import annotations
@@ -45,17 +45,23 @@ def loadavg() -> list[float]:
         return []
 
 
-def _timed_loop(step, min_seconds: float) -> tuple[int, float]:
-    """Call ``step()`` until ``min_seconds`` have passed (checking the clock every 64 calls)."""
+def _timed_loop(step, min_seconds: float, every: int = 64) -> tuple[int, float]:
+    """Call ``step()`` until ``min_seconds`` have passed (checking the clock every ``every`` calls)."""
+    n, _, elapsed = _timed_loop_cpu(step, min_seconds, every)
+    return n, elapsed
+
+
+def _timed_loop_cpu(step, min_seconds: float, every: int = 64) -> tuple[int, float, float]:
+    """As :func:`_timed_loop`, also returning the process's CPU seconds (steadier on a shared machine)."""
     n = 0
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     while True:
-        for _ in range(64):
+        for _ in range(every):
             step()
-        n += 64
+        n += every
         elapsed = time.perf_counter() - start
         if elapsed >= min_seconds:
-            return n, elapsed
+            return n, time.process_time() - cpu, elapsed
 
 
 def bench_parallel_env(min_seconds: float) -> dict:
@@ -137,12 +143,13 @@ def bench_shared(B: int, min_seconds: float) -> dict | None:
         env.step(pool[k[0] & 15])
         k[0] += 1
 
-    _timed_loop(step, 0.2)
-    n, s = _timed_loop(step, min_seconds)
+    _timed_loop(step, 0.2, 8)
+    n, c, s = _timed_loop_cpu(step, min_seconds, 8)
     return {
         "B": B,
         "sub_envs": B * N,
         "agent_steps_per_s": n * B * N / s,
+        "agent_steps_per_cpu_s": n * B * N / c,
         "vec_steps_per_s": n / s,
         "steps": n,
         "seconds": s,
@@ -163,9 +170,14 @@ def bench_simulator(B: int, min_seconds: float) -> dict:
         sim.step(pool[k[0] & 15])
         k[0] += 1
 
-    _timed_loop(step, 0.2)
-    n, s = _timed_loop(step, min_seconds)
-    return {"B": B, "agent_slots_per_s": n * B * N / s, "parallel_kernel": bool(sim.parallel)}
+    _timed_loop(step, 0.2, 8)
+    n, c, s = _timed_loop_cpu(step, min_seconds, 8)
+    return {
+        "B": B,
+        "agent_slots_per_s": n * B * N / s,
+        "agent_slots_per_cpu_s": n * B * N / c,
+        "parallel_kernel": bool(sim.parallel),
+    }
 
 
 def _ppo_fps(make_env, cfg: dict, rollouts: int, seed: int | None) -> dict:
@@ -244,6 +256,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter runs")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("--only", choices=("all", "shared"), default="all", help="'shared': SharedPolicyVecEnv alone")
     ap.add_argument("--n-steps", type=int, default=16, help="PPO n_steps (default 16)")
     ap.add_argument("--batch-size", type=int, default=1024, help="PPO batch_size (default 1024)")
     ap.add_argument("--n-epochs", type=int, default=4, help="PPO n_epochs (default 4)")
@@ -265,9 +278,10 @@ def main() -> None:
     }
     say(f"load average at start: {meta['loadavg_start']}  ({meta['cpus']} CPUs, numba threads {meta['numba_threads']})")
 
-    ours = bench_parallel_env(min_s)
-    say(f"formation_v0.parallel_env (DI accurate, N=6)  env-steps/s {ours['env_steps_per_s']:>10,.0f}")
-    mpe = bench_mpe(min_s)
+    ours = bench_parallel_env(min_s) if args.only == "all" else None
+    if ours is not None:
+        say(f"formation_v0.parallel_env (DI accurate, N=6)  env-steps/s {ours['env_steps_per_s']:>10,.0f}")
+    mpe = bench_mpe(min_s) if ours is not None else {"env": None, "skipped": "--only shared"}
     ratio_mpe = None
     if mpe["env"] is None:
         say(f"{mpe['skipped']}: MPE comparison skipped")
@@ -276,24 +290,28 @@ def main() -> None:
         say(f"{mpe['env']} (N=6, random actions)   env-steps/s {mpe['env_steps_per_s']:>10,.0f}")
         say(f"  ratio formation_v0 / MPE: {ratio_mpe:.1f}x  (target >= 10x)")
 
-    shared = [r for r in (bench_shared(B, min_s) for B in (256, 1024)) if r is not None]
+    shared = [r for r in (bench_shared(B, min_s) for B in (64, 256, 1024)) if r is not None]
     if not shared:
         say("stable-baselines3 not installed: SharedPolicyVecEnv and PPO skipped")
     for r in shared:
         sim = bench_simulator(r["B"], min_s)
         r["simulator_agent_slots_per_s"] = sim["agent_slots_per_s"]
+        r["simulator_agent_slots_per_cpu_s"] = sim["agent_slots_per_cpu_s"]
         say(
             f"SharedPolicyVecEnv B={r['B']:5d} ({r['sub_envs']} sub-envs)  agent-steps/s "
-            f"{r['agent_steps_per_s']:>12,.0f}  (target >= 2,000,000)"
+            f"{r['agent_steps_per_s']:>12,.0f}  per CPU s {r['agent_steps_per_cpu_s']:>12,.0f}"
+            + ("  (target >= 3,000,000)" if r["B"] == 1024 else "")
         )
         say(
             f"  BatchSimulator alone, same decisions        agent-slots/s {sim['agent_slots_per_s']:>12,.0f}  "
-            f"(env/simulator {r['agent_steps_per_s'] / sim['agent_slots_per_s']:.0%}, "
+            f"per CPU s {sim['agent_slots_per_cpu_s']:>12,.0f}  "
+            f"(env/simulator {r['agent_steps_per_s'] / sim['agent_slots_per_s']:.0%} wall, "
+            f"{r['agent_steps_per_cpu_s'] / sim['agent_slots_per_cpu_s']:.0%} CPU, "
             f"{'threaded' if sim['parallel_kernel'] else 'serial'} kernel)"
         )
 
     cfg = {"n_steps": args.n_steps, "batch_size": args.batch_size, "n_epochs": args.n_epochs}
-    ppo = bench_ppo(cfg, rollouts) if shared else None
+    ppo = bench_ppo(cfg, rollouts) if shared and args.only == "all" else None
     ratio_ppo = ratio_collect = None
     if ppo is not None:
         sh, su = ppo["shared"], ppo["supersuit"]
