@@ -132,7 +132,7 @@ def plot(rows: list[dict], path: str) -> None:
                 color=colour,
                 label=f"{graph} N={N}",
             )
-    ax1.set(xscale="log", xlabel="B (episodes)", ylabel="M agent-slots/s (wall)", title="throughput")
+    ax1.set(xscale="log", yscale="log", xlabel="B (episodes)", ylabel="M agent-slots/s (wall)", title="throughput")
     ax2.set(xscale="log", yscale="log", xlabel="B·(N + E)", ylabel="simulator arrays (MiB)", title="memory")
     ax1.grid(alpha=0.3)
     ax2.grid(alpha=0.3)
