@@ -1,4 +1,4 @@
-"""Threads that behave: how many threads the threaded kernels use, and when they are used at all.
+"""Threads that behave (D42): how many threads the threaded kernels use, and when they are used at all.
 
 A library must not take over its process's threads (a training loop's torch threads, Ray's workers). So:
 
