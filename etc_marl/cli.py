@@ -250,7 +250,8 @@ def _build_parser() -> argparse.ArgumentParser:
         "--policies",
         default=",".join(DEFAULT_POLICIES),
         metavar="LIST",
-        help=f"comma-separated, from {', '.join(POLICY_NAMES)}",
+        help=f"comma-separated, from {', '.join(POLICY_NAMES)}; over a family also 'teacher' (the privileged "
+        "lookahead teacher, not a local policy: opt-in, it costs (N + 1)·40 times an episode)",
     )
     cmp_.add_argument(
         "--seeds",
@@ -294,19 +295,38 @@ def _build_parser() -> argparse.ArgumentParser:
         "--dpi", type=float, default=compare_defaults["dpi"].default, metavar="X", help="resolution of the figures"
     )
 
-    tr = sub.add_parser(
+    def training_parser(name: str, help: str, description: str, config, skip: tuple[str, ...]):
+        # train and train-front: --scenario, the config's fields as flags, and PPO's learning rate
+        p = sub.add_parser(name, help=help, **fmt, description=description)
+        p.add_argument("--scenario", required=True, metavar="PRESET|FILE", help=scenario_help)
+        add_config_flags(p, config, style=_FLAG_STYLE, skip=skip)
+        lr = PPO_DEFAULTS["learning_rate"]
+        p.add_argument("--learning-rate", type=float, default=lr, metavar="X", help="PPO's learning rate")
+        return p
+
+    training_parser(
         "train",
-        help="train a PPO triggering policy (needs the rl extra)",
-        **fmt,
-        description="stable-baselines3 PPO on SharedPolicyVecEnv; resumable; exports numpy weights. "
+        "train a PPO triggering policy (needs the rl extra)",
+        "stable-baselines3 PPO on SharedPolicyVecEnv; resumable; exports numpy weights. "
         "The options are the fields of etc_marl.learning.config.TrainConfig and "
         "etc_marl.envs.config.EnvConfig.",
+        TrainConfig(),
+        ("ppo_kwargs", "progress", "command"),
     )
-    tr.add_argument("--scenario", required=True, metavar="PRESET|FILE", help=scenario_help)
-    add_config_flags(tr, TrainConfig(), style=_FLAG_STYLE, skip=("ppo_kwargs", "progress", "command"))
-    tr.add_argument(
-        "--learning-rate", type=float, default=PPO_DEFAULTS["learning_rate"], metavar="X", help="PPO's learning rate"
+
+    from etc_marl.learning.family_recipe import FamilyTrainConfig
+
+    tf = sub.add_parser(
+        "train-family",
+        help="train one local triggering policy for a scenario family (DAgger from the privileged teacher, "
+        "then an evolution strategy; needs the rl extra)",
+        **fmt,
+        description="The family recipe of etc_marl.learning.family_recipe: the lookahead teacher distilled "
+        "into a local MLP, fine-tuned against the periodic schedule as good on each training draw. "
+        "Resumable; exports numpy weights to OUT/policy.npz. The options are the fields of FamilyTrainConfig.",
     )
+    tf.add_argument("--scenario", required=True, metavar="FAMILY|FILE", help="a scenario family (name or file)")
+    add_config_flags(tf, FamilyTrainConfig(), style=_FLAG_STYLE)
 
     ss_defaults = inspect.signature(search_schedule).parameters
     ss = sub.add_parser(
@@ -349,20 +369,14 @@ def _build_parser() -> argparse.ArgumentParser:
         help="stop after N evaluations (default: none; the search is deterministic: the same N, the same schedule)",
     )
 
-    tf = sub.add_parser(
+    training_parser(
         "train-front",
-        help="train one policy per λ (resumable)",
-        **fmt,
-        description="One PPO policy per λ and action mode into OUT/MODE_lamλ, skipping the finished "
+        "train one policy per λ (resumable)",
+        "One PPO policy per λ and action mode into OUT/MODE_lamλ, skipping the finished "
         "ones. The options are the fields of etc_marl.learning.config.FrontConfig and "
         "of its TrainConfig.",
-    )
-    tf.add_argument("--scenario", required=True, metavar="PRESET|FILE", help=scenario_help)
-    add_config_flags(
-        tf,
         FrontConfig(),
-        style=_FLAG_STYLE,
-        skip=(
+        (
             "train.out",
             "train.resume",
             "train.force",
@@ -376,21 +390,19 @@ def _build_parser() -> argparse.ArgumentParser:
             "train.env.lam",
         ),
     )
-    tf.add_argument(
-        "--learning-rate", type=float, default=PPO_DEFAULTS["learning_rate"], metavar="X", help="PPO's learning rate"
-    )
     return parser
 
 
 # --------------------------------------------------------------------------------------------------------------
 # Inputs checked at the boundary: the scenario (resolved once), output paths
 # --------------------------------------------------------------------------------------------------------------
-def _scenario(spec: str):
-    """The Scenario of ``--scenario``; a bad name or file is reported as the flag's error."""
+def _scenario(spec: str, resolve=None):
+    """The Scenario of ``--scenario`` (or what ``resolve`` makes of it); a bad name or file is reported as the
+    flag's error."""
     from etc_marl.scenario import ScenarioError, resolve_scenario
 
     try:
-        return resolve_scenario(spec)
+        return (resolve or resolve_scenario)(spec)
     except ScenarioError as err:
         if err.field == "scenario":
             raise ValueError(f"--scenario: got {err.value!r}, expected {err.expected}") from None
@@ -564,14 +576,8 @@ def _shipped_report(fit: list[Path], skipped: list[tuple[Path, str]]) -> list[st
 def _family_or_scenario(spec: str):
     """The Family or Scenario of ``compare --scenario``; a bad name or file is reported as the flag's error."""
     from etc_marl.analysis.family_compare import family_or_scenario
-    from etc_marl.scenario import ScenarioError
 
-    try:
-        return family_or_scenario(spec)
-    except ScenarioError as err:
-        if err.field == "scenario":
-            raise ValueError(f"--scenario: got {err.value!r}, expected {err.expected}") from None
-        raise
+    return _scenario(spec, family_or_scenario)
 
 
 def compare(args: argparse.Namespace) -> int:
@@ -637,7 +643,13 @@ def _compare_family(args: argparse.Namespace, spec, names: list[str]) -> int:
     num_draws = DEFAULT_DRAWS if args.draws is None else args.draws
     draw_seeds(num_draws)  # a bad --draws is answered before any work
     learned = []
-    for f in args.policy_file if "learned" in names else []:
+    files = args.policy_file
+    shipped = False
+    if "learned" in names and not files:
+        from etc_marl.baselines.shipped import select_shipped_family
+
+        files, shipped = select_shipped_family(fam.to_dict()), True
+    for f in files if "learned" in names else []:
         try:
             learned.append(LearnedPolicy(f))
         except (ValueError, OSError, EOFError, zipfile.BadZipFile) as err:
@@ -647,10 +659,13 @@ def _compare_family(args: argparse.Namespace, spec, names: list[str]) -> int:
     res = run_family_compare(
         fam, names, num_draws, out, learned=learned, resume=args.resume, fmt=args.fmt, dpi=args.dpi
     )
-    if "learned" in names and not learned:
+    if "learned" in names and shipped:
         print(
-            f"{PROG}: learned: no --policy-file given; the shipped policies were trained on presets, pass a "
-            "policy with --policy-file FILE.npz to compare it over the family",
+            f"{PROG}: learned: loaded the shipped {_names(files)} (trained on this family)"
+            if learned
+            else f"{PROG}: learned: no shipped policy was trained on {fam.name!r} (as given: a family file that "
+            "changes a distribution is another family); train one with etc-marl train-family --scenario "
+            f"{args.scenario} and pass it with --policy-file RUN/policy.npz",
             file=sys.stderr,
         )
     if args.json:
@@ -688,6 +703,27 @@ def train_cmd(args: argparse.Namespace) -> int:
     path = train(sc, _train_config(args, TrainConfig()))
     steps = json.loads(path.with_suffix(".json").read_text())["timesteps"]
     print(f"policy written to {path} (sidecar {path.with_suffix('.json')}) after {steps:,} agent-steps")
+    return 0
+
+
+def train_family_cmd(args: argparse.Namespace) -> int:
+    from etc_marl.learning.family_recipe import FamilyTrainConfig, train_family
+    from etc_marl.scenario.family import Family
+
+    fam = _family_or_scenario(args.scenario)
+    if not isinstance(fam, Family):
+        raise ValueError(
+            f"--scenario: got {args.scenario!r}, a single scenario; train-family takes a family "
+            "(train a policy for one scenario with etc-marl train)"
+        )
+    _check_out("--out", args.out)
+    cfg = config_from_args(FamilyTrainConfig, args, style=_FLAG_STYLE)
+    pol = train_family(fam, cfg)
+    meta = pol.meta
+    print(
+        f"policy written to {pol.path} (sidecar {pol.path.with_suffix('.json')}) after "
+        f"{meta['agent_steps']:,} agent-steps of the evolution stage"
+    )
     return 0
 
 
@@ -735,6 +771,7 @@ COMMANDS = {
     "compare": compare,
     "train": train_cmd,
     "train-front": train_front_cmd,
+    "train-family": train_family_cmd,
     "search-schedule": search_schedule_cmd,
 }
 
