@@ -118,8 +118,8 @@ class LookaheadTeacher(BasePolicy):
         sim = self._sim
         R = sim.B * (sim.N + 1)
         if self._look is None or self._look.B != R:
-            # copy b·(N + 1) + 0: nobody broadcasts now; b·(N + 1) + 1 + i: agent i alone does
-            self._look = BatchSimulator([sc for sc in sim.scenarios for _ in range(sim.N + 1)], parallel=R >= 64)
+            # copy b·(N + 1) + 0: nobody broadcasts now; b·(N + 1) + 1 + i: agent i alone does (the kernel: D42's rule)
+            self._look = BatchSimulator([sc for sc in sim.scenarios for _ in range(sim.N + 1)])
             self._look.reset(0)
         return self._look
 
