@@ -84,7 +84,7 @@ def _start_layer() -> None:
     """Start numba's threading layer once, leaving torch's thread count as it was (module docstring)."""
     from numba.np.ufunc import parallel
 
-    if parallel._is_initialized:
+    if getattr(parallel, "_is_initialized", False):  # numba's private flag (0.68); were it gone: checked per call
         return
     torch = sys.modules.get("torch")
     before = torch.get_num_threads() if torch is not None else None
