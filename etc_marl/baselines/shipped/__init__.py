@@ -76,17 +76,29 @@ def shipped_policies(scenario: Scenario | str | Path) -> list[Path]:
     return select_shipped(scenario)[0]
 
 
-def select_shipped_family(family_dict: dict) -> list[Path]:
+def select_shipped_family(family_dict: dict, probe: int = 8) -> list[Path]:
     """The shipped family policies trained on the family ``family_dict`` (a Family's ``to_dict()``): those whose
-    sidecar's ``family`` equals it, field for field — a family file that changes any distribution does not
-    get them."""
+    sidecar's ``family``, read with today's defaults, draws the same missions for the draw seeds 0 … probe − 1
+    (a family file that changes any distribution does not get them; a field added since keeps its default)."""
+    from etc_marl.scenario.family import Family
+
+    def missions(fam_dict: dict) -> list[dict]:
+        return [
+            {k: v for k, v in sc.to_dict().items() if k != "name"}
+            for sc in Family.from_dict(fam_dict).draws(range(probe))
+        ]
+
+    want = missions(family_dict)
     fit = []
     for side in sorted(HERE.glob("*.json")):
         npz = side.with_suffix(".npz")
         try:
             meta = json.loads(side.read_text())
-        except json.JSONDecodeError:
+            if "family" not in meta or not npz.exists():
+                continue
+            got = missions(meta["family"])
+        except (json.JSONDecodeError, ValueError, TypeError, KeyError):
             continue
-        if npz.exists() and meta.get("family") == json.loads(json.dumps(family_dict)):
+        if got == want:
             fit.append(npz)
     return fit
