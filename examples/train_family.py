@@ -6,9 +6,9 @@ One local triggering policy per family, trained by the family recipe (``etc-marl
 etc_marl.learning.family_recipe; docs/DECISIONS.md D45, D46):
 
 * ``di-formation-family``: the lookahead teacher distilled with DAgger into an MLP (``OUT/dagger/``),
-  then the evolution strategy against the periodic schedule as good on each training draw;
-  ``di-formation-family-local-cap3``: the same search held at P ≤ 3 × always-broadcast's on each draw
-  (``--max-error 3``), a point of the front a user would deploy.
+  then the evolution strategy against the periodic schedule as good on each training draw. (The same search
+  held at P ≤ 3 × always-broadcast's, ``--max-error 3``, was not shipped: it did not beat the baselines,
+  docs/RESULTS.md.)
 * ``ss-formation-family`` and ``ss-gusts``: the evolution strategy started from the DI family's DAgger
   student (``--init``): the teacher on the ship costs 3× the DI's, and the observation is normalised, so
   the DI student is a usable start.
@@ -30,7 +30,6 @@ SHIPPED = ROOT / "etc_marl" / "baselines" / "shipped"
 # name → (family, extra flags); the DI run comes first: the others start from its DAgger student
 RUNS = {
     "di-formation-family-local": ("di-formation-family", []),
-    "di-formation-family-local-cap3": ("di-formation-family", ["--max-error", "3", "--init", "{di}/dagger/policy.npz"]),
     "ss-formation-family-local": ("ss-formation-family", ["--init", "{di}/dagger/policy.npz"]),
     "ss-gusts-local": ("ss-gusts", ["--init", "{di}/dagger/policy.npz"]),
 }
