@@ -18,12 +18,12 @@ def _draw(process, slots, *, N=3, n=2, seed=7, dmax=6.0, params=(0.0, 0.0, 0.0, 
     for start in range(0, slots, chunk):
         buf = np.zeros((1, min(chunk, slots - start), N, n))
         fill(
-            process,
+            np.array([process], dtype=np.int64),
             np.array([episode_key(seed)]),
             np.array([start]),
             np.full((1, N), dmax),
             DT,
-            np.array(params, dtype=np.float64),
+            np.array([params], dtype=np.float64),
             state,
             buf,
         )

@@ -91,6 +91,7 @@ DECLARED = {
     "di-manoeuvre": {"T": (4.0, 6.0), "dmax": (2.0, 10.0), "reference": ("lissajous", "legs"), "process": "iid"},
     "di-gusts": {"T": (2.0, 4.0, 6.0), "dmax": (2.0, 10.0), "reference": None, "process": "gusts"},
     "ss-gusts": {"T": (2.0, 4.0, 6.0), "dmax": (5.0, 40.0), "reference": None, "process": "gusts"},
+    "ss-mixed-team": {"T": (2.0, 4.0, 6.0), "dmax": (5.0, 40.0), "reference": None, "process": "iid"},
 }
 #: The drawn ranges of di-manoeuvre's manoeuvres (D31) and of the gusts (D30).
 MANOEUVRE_RANGES = {

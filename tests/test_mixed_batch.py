@@ -167,7 +167,6 @@ def test_list_sugar_and_num_episodes():
         ({"substeps": 8}, "substeps"),
         ({"estimator": "accurate"}, "estimator"),
         ({"trigger.eta": 3.0}, "trigger.eta"),
-        ({"perturbation.process": "ou"}, "perturbation.process"),
     ],
 )
 def test_a_different_system_is_refused_by_field_with_both_values(change, field):

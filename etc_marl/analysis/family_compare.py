@@ -88,7 +88,7 @@ from etc_marl.baselines import (
 from etc_marl.baselines.base import Policy
 from etc_marl.core.metrics import p_tail, r_com, r_com_excl_t0
 from etc_marl.core.observation import local_observations
-from etc_marl.core.simulator import SHARED_FIELDS, BatchSimulator
+from etc_marl.core.simulator import BatchSimulator, system_key
 from etc_marl.envs.spaces import clip_observations
 from etc_marl.scenario import PRESETS, Scenario, ScenarioError, resolve_scenario
 from etc_marl.scenario.families import FAMILIES, family
@@ -213,21 +213,25 @@ BATCH_MODES = ("auto", "loop")
 PARALLEL: bool | None = False
 
 
-def _system_key(sc: Scenario) -> tuple:
-    """What the episodes of one simulator share (D32): the shared fields, and the perturbation but its D_max."""
-    return (*(getattr(sc, f) for f in SHARED_FIELDS), dataclasses.replace(sc.perturbation, dmax=0.0))
+def _system_key(sc: Scenario, by_law: bool = False) -> tuple:
+    """What the episodes of one simulator share (D32, D36): the shared fields, the reference's mode and the
+    perturbation's frame (:func:`etc_marl.core.simulator.system_key`); ``by_law`` adds the reference and the
+    perturbation's law, as batches were split before D36."""
+    key = system_key(sc)
+    return (*key, sc.reference, dataclasses.replace(sc.perturbation, dmax=0.0)) if by_law else key
 
 
-def batches(scenarios: Sequence[Scenario], batch: str = "auto") -> list[list[int]]:
+def batches(scenarios: Sequence[Scenario], batch: str = "auto", *, by_law: bool = False) -> list[list[int]]:
     """The draws (indices) that run together: "auto" one batch per system — the team size N and every other
-    field the episodes of one simulator share (D32), ascending in N — "loop" one draw per batch."""
+    field the episodes of one simulator share (D32, D36), ascending in N — "loop" one draw per batch.
+    ``by_law`` also splits by the reference and the perturbation's law (the batches of before D36)."""
     if batch not in BATCH_MODES:
         raise ValueError(f"batch: got {batch!r}, expected one of {BATCH_MODES}")
     if batch == "loop":
         return [[d] for d in range(len(scenarios))]
     groups: dict[tuple, list[int]] = {}
     for d, sc in enumerate(scenarios):
-        groups.setdefault(_system_key(sc), []).append(d)
+        groups.setdefault(_system_key(sc, by_law), []).append(d)
     return sorted(groups.values(), key=lambda idx: (scenarios[idx[0]].N, idx[0]))
 
 
@@ -239,12 +243,14 @@ def run_draws(
     ``batch`` (:func:`batches`): "auto" runs the draws of one system (one N, …) in one simulator, each
     episode of its own scenario and horizon (D32); "loop" one draw at a time (B = 1). An episode does not
     depend on the batch it runs in; a random policy's decisions do (its stream is seeded by the batch's
-    first seed). The records' ``episode_return`` is NaN: a family comparison runs no environment rewards.
+    first seed), so it keeps the batches of before D36, one per reference and perturbation law: its points,
+    and the published figures that compare against them, stay those measured then. The records'
+    ``episode_return`` is NaN: a family comparison runs no environment rewards.
     """
     if len(scenarios) != len(seeds):
         raise ValueError(f"seeds: got {len(seeds)}, expected {len(scenarios)} (one per draw)")
     out: list[EpisodeRecord | None] = [None] * len(scenarios)
-    for idx in batches(scenarios, batch):
+    for idx in batches(scenarios, batch, by_law=isinstance(policy, RandomRate)):
         recs = _run_batch(policy, [scenarios[d] for d in idx], [int(seeds[d]) for d in idx])
         for d, rec in zip(idx, recs, strict=True):
             out[d] = rec

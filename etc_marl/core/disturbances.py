@@ -26,7 +26,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["GUSTS", "IID", "OU", "PROCESSES", "fill", "uniform01"]
+__all__ = ["GUSTS", "IID", "OU", "PROCESSES", "episode_key", "fill", "law", "uniform01"]
 
 IID, GUSTS, OU = 0, 1, 2
 PROCESSES = {"iid": IID, "gusts": GUSTS, "ou": OU}
@@ -66,23 +66,25 @@ def _normal(seed, stream, agent, slot, comp):
 def fill(process, seeds, start, dmax, dt, params, state, out):
     """Perturbations of the slots start[e] … start[e] + C − 1 of episodes e, into out [E, C, N, n].
 
-    seeds [E] (uint64), start [E] (int64: the first slot of the chunk), dmax [E, N] (each agent's level),
-    params [4] (gusts: calm, gust, calm_level; ou: tau, sigma), state [E, N, n] carried between chunks
-    (gusts: 1.0 in a gust, 0.0 calm, in component 0; ou: the current value). A chunk that starts at slot 0
-    initialises the state from the seed.
+    Each episode has its own law (D36): process [E] (int64: IID, GUSTS or OU) and params [E, 4] (gusts: calm,
+    gust, calm_level; ou: tau, sigma; iid: unused). seeds [E] (uint64), start [E] (int64: the first slot of the
+    chunk), dmax [E, N] (each agent's level), state [E, N, n] carried between chunks (gusts: 1.0 in a gust,
+    0.0 calm, in component 0; ou: the current value). A chunk that starts at slot 0 initialises the state from
+    the seed. Episode e's values depend on its own rows only, so the episodes of one call may mix processes.
     """
     E, C, N, n = out.shape
     for e in range(E):
         seed = seeds[e]
+        pr = process[e]
         for i in range(N):
             h = dmax[e, i] / math.sqrt(3.0)
             for c in range(C):
                 k = start[e] + c
-                if process == IID:
+                if pr == IID:
                     for j in range(n):
                         out[e, c, i, j] = h * (2.0 * uniform01(seed, _S_IID, i, k, j) - 1.0)
-                elif process == GUSTS:
-                    calm, gust, calm_level = params[0], params[1], params[2]
+                elif pr == GUSTS:
+                    calm, gust, calm_level = params[e, 0], params[e, 1], params[e, 2]
                     if k == 0:  # stationary start: in a gust with probability gust/(calm + gust)
                         state[e, i, 0] = 1.0 if uniform01(seed, _S_GUST_START, i, 0, 0) < gust / (calm + gust) else 0.0
                     else:
@@ -96,7 +98,7 @@ def fill(process, seeds, start, dmax, dt, params, state, out):
                     for j in range(n):
                         out[e, c, i, j] = level * (2.0 * uniform01(seed, _S_IID, i, k, j) - 1.0)
                 else:  # OU, exact discretisation of dx = −x/τ dt + s√(2/τ) dW, clipped to the bound
-                    tau, sigma = params[0], params[1]
+                    tau, sigma = params[e, 0], params[e, 1]
                     s = sigma * h
                     a = math.exp(-dt / tau)
                     for j in range(n):
@@ -107,6 +109,16 @@ def fill(process, seeds, start, dmax, dt, params, state, out):
                         state[e, i, j] = x  # the unclipped process, so the clip does not bias its dynamics
                         out[e, c, i, j] = min(max(x, -h), h)
     return out
+
+
+def law(perturbation) -> tuple[int, np.ndarray]:
+    """(process id, params [4]) of a scenario's ``perturbation`` (:class:`etc_marl.scenario.schema.Perturbation`),
+    one episode's row of :func:`fill`'s ``process`` and ``params``."""
+    if perturbation.process == "gusts":
+        return GUSTS, np.array([perturbation.calm, perturbation.gust, perturbation.calm_level, 0.0])
+    if perturbation.process == "ou":
+        return OU, np.array([perturbation.tau, perturbation.sigma, 0.0, 0.0])
+    return IID, np.zeros(4)
 
 
 def episode_key(seed: int) -> np.uint64:

@@ -257,10 +257,16 @@ def _reference_many(mode, RP, t, Q0, n, out):
 def reference_batch(reference, t: np.ndarray, q1s0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(q₁*(t_b), q̇₁*(t_b)) for per-episode times t [B] and starts q1s0 [B, n] → two arrays [B, n]
     (the kernel's own formulas, :func:`reference3`). ``reference`` as in :func:`reference_params`."""
+    return reference_at(*reference_rows(reference, np.shape(t)[0]), t, q1s0)
+
+
+def reference_at(mode: int, RP: np.ndarray, t: np.ndarray, q1s0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(q₁*(t_b), q̇₁*(t_b)) of episodes with mode id ``mode`` and each its own row of parameters RP [B, N_PARAMS]
+    (:func:`reference_rows`), at times t [B] from starts q1s0 [B, n] → two arrays [B, n]."""
     t = np.ascontiguousarray(t, dtype=np.float64)
     q1s0 = np.ascontiguousarray(q1s0, dtype=np.float64)
     out = np.empty((t.shape[0], 3, q1s0.shape[1]))
-    _reference_many(*reference_rows(reference, t.shape[0]), t, q1s0, q1s0.shape[1], out)
+    _reference_many(int(mode), np.ascontiguousarray(RP, dtype=np.float64), t, q1s0, q1s0.shape[1], out)
     return out[:, 0], out[:, 1]
 
 

@@ -55,12 +55,22 @@ from etc_marl.core import kernels as kn
 from etc_marl.core.estimators import ESTIMATOR_ID
 from etc_marl.core.formation import Graph, Graphs
 from etc_marl.core.kernel_args import Episodes, Missions, Outputs, Params, Perturbations
-from etc_marl.core.reference import agent_targets, reference_batch, reference_rows
+from etc_marl.core.reference import agent_targets, reference_at, reference_params, reference_rows
 from etc_marl.core.triggering import Bound, convergence_bound, theta_bounds, trigger_condition
-from etc_marl.models import MODEL_ID, MODELS, surface_ship
+from etc_marl.models import MODEL_ID, MODELS, surface_ship, true_theta
 from etc_marl.scenario import Scenario, ScenarioError, resolve_scenario
 
-__all__ = ["SHARED_FIELDS", "BatchSimulator", "StepResult", "check_same_system", "episode_seeds", "group_by_team"]
+__all__ = [
+    "SHARED_FIELDS",
+    "SHARED_PERTURBATION",
+    "BatchSimulator",
+    "StepResult",
+    "check_same_system",
+    "episode_seeds",
+    "group_by_team",
+    "reference_mode",
+    "system_key",
+]
 
 #: |state| above this ends the episode as diverged.
 DEFAULT_BOUND = 1e6
@@ -68,8 +78,11 @@ DEFAULT_BOUND = 1e6
 _CHUNK = 64
 #: Below this many episodes the serial kernel beats the threaded one.
 _PARALLEL_MIN_B = 8
-#: The scenario fields the episodes of one batch share (D32), besides every ``perturbation`` field but ``dmax``.
-SHARED_FIELDS = ("model", "N", "dt", "substeps", "estimator", "gains", "trigger", "reference")
+#: The scenario fields the episodes of one batch share (D32), besides the two parts below.
+SHARED_FIELDS = ("model", "N", "dt", "substeps", "estimator", "gains", "trigger")
+#: The ``perturbation`` fields they share: the frame (a kernel constant). D_max, the process and its parameters,
+#: and the levels are each episode's (D36).
+SHARED_PERTURBATION = ("frame",)
 _UNKNOWN = object()  # BatchSimulator._uniform before the episodes' scenarios were compared
 
 
@@ -84,29 +97,50 @@ class StepResult:
     diverged: np.ndarray  # [B] bool, episode ended by divergence (at or before this slot)
 
 
+def reference_mode(sc: Scenario) -> int:
+    """The id of the scenario's reference mode (etc_marl.core.reference): formation only, the paper's circle in
+    velocity or in position mode, or a manoeuvre — the part of the reference the episodes of a batch share
+    (the kernel's constant); a manoeuvre's kind, mode and parameters are each episode's (D36)."""
+    return reference_params(sc.reference)[0]
+
+
+def system_key(sc: Scenario) -> tuple:
+    """What the episodes of one simulator must agree on (D32, D36), as a hashable key: two scenarios with
+    the same key can run in one batch (:func:`check_same_system` passes)."""
+    return (
+        *(getattr(sc, f) for f in SHARED_FIELDS),
+        reference_mode(sc),
+        *(getattr(sc.perturbation, f) for f in SHARED_PERTURBATION),
+    )
+
+
 def check_same_system(batch: Scenario, other: Scenario, where: str = "scenario") -> None:
     """Raise a ScenarioError naming the first field in which ``other`` differs from the batch's scenario
-    ``batch`` among those one batch shares (:data:`SHARED_FIELDS`, the perturbation's law), with both values.
+    ``batch`` among those one batch shares (:data:`SHARED_FIELDS`, the reference's mode and
+    :data:`SHARED_PERTURBATION`), with both values.
 
     ``where`` prefixes the field's name in the message (``"scenarios[3]"`` → ``scenarios[3].gains.kp``).
     """
     pairs: list[tuple[str, object, object]] = [(f, getattr(batch, f), getattr(other, f)) for f in SHARED_FIELDS]
-    pairs.append(("perturbation", batch.perturbation, other.perturbation))
+    if reference_mode(batch) != reference_mode(other):  # else two manoeuvres, or the same paper mode, or none
+        pairs.append(("reference", batch.reference, other.reference))
+    for f in SHARED_PERTURBATION:
+        pairs.append((f"perturbation.{f}", getattr(batch.perturbation, f), getattr(other.perturbation, f)))
     for name, mine, theirs in pairs:
         if mine == theirs:
             continue
-        if name == "perturbation" or (dataclasses.is_dataclass(mine) and type(mine) is type(theirs)):
+        if dataclasses.is_dataclass(mine) and type(mine) is type(theirs):
             for f in dataclasses.fields(mine):
                 a, b = getattr(mine, f.name), getattr(theirs, f.name)
-                if a != b and not (name == "perturbation" and f.name == "dmax"):
+                if a != b:
                     raise ScenarioError(f"{where}.{name}.{f.name}", b, f"{a!r} as the batch's (D32: {_SHARED_NOTE})")
-            continue  # the perturbations differ in dmax only
         raise ScenarioError(f"{where}.{name}", theirs, f"{mine!r} as the batch's (D32: {_SHARED_NOTE})")
 
 
 _SHARED_NOTE = (
-    "one batch holds one model, N, dt, substeps, estimator, gains, trigger, reference and perturbation law; "
-    "T, starts, offsets, K, D_max and mismatch may differ; group_by_team splits scenarios by N"
+    "one batch holds one model, N, dt, substeps, estimator, gains, trigger, reference mode and perturbation frame; "
+    "T, starts, offsets, K, true θ, D_max, mismatch, the perturbation's process and levels and a manoeuvre's "
+    "parameters may differ; group_by_team splits scenarios by N"
 )
 
 
@@ -185,7 +219,10 @@ class BatchSimulator:
         self._scenario_dmax = np.zeros(B)
         self.graphs = Graphs.empty(B, N)
         g = sc.gains
-        ref_mode, ref_params = reference_rows(sc.reference, B)  # a manoeuvre's parameters, one row per episode
+        # the reference's mode id is the batch's; a manoeuvre's kind and parameters are each episode's row (D36)
+        ref_mode, ref_params = reference_rows(sc.reference, B)
+        self._ref_mode = ref_mode
+        self._ref_params = ref_params = np.array(ref_params)  # [B, N_PARAMS], in Params: _install fills it in place
         # float()/int()/bool(): one numba signature whatever types the scenario's numbers came in
         self._params = Params(
             kp=float(g.kp),
@@ -212,17 +249,12 @@ class BatchSimulator:
         self._kernel = kn.slot_parallel if self.parallel else kn.slot_serial
         self.dt = sc.dt
         # each agent's D_max [B, N]: the episode's level (the scenario's unless reset(dmax=...) gives another, e.g.
-        # domain randomisation) times the scenario's per-agent factors perturbation.levels
-        pt = sc.perturbation
-        self._levels = np.ones(N) if pt.levels is None else np.array(pt.levels, dtype=np.float64)
+        # domain randomisation) times its scenario's per-agent factors perturbation.levels [B, N]; each episode's
+        # perturbation law, process id [B] and parameters [B, 4] (D36; filled by _install)
+        self._levels = np.ones((B, N))
         self.dmax = np.zeros((B, N))
-        self._process = disturbances.PROCESSES[pt.process]
-        if pt.process == "gusts":
-            self._process_params = np.array([pt.calm, pt.gust, pt.calm_level, 0.0])
-        elif pt.process == "ou":
-            self._process_params = np.array([pt.tau, pt.sigma, 0.0, 0.0])
-        else:
-            self._process_params = np.zeros(4)
+        self._process = np.zeros(B, dtype=np.int64)
+        self._process_params = np.zeros((B, 4))
         # state and outputs
         self._cols = layout.state_slices(n, p)  # the blocks of X's last axis
         self.X = np.zeros((B, N, layout.state_size(n, p)))
@@ -300,7 +332,15 @@ class BatchSimulator:
         self._q0[idx] = np.array([sc.array("initial_positions") for sc in distinct])[inv]
         self._qd0[idx] = np.array([sc.array("initial_velocities") for sc in distinct])[inv]
         self._offsets[idx] = np.array([sc.array("offsets") for sc in distinct])[inv]
-        self._theta_true[idx] = self.theta_nominal  # the true agents use θ_nominal (D4)
+        # the true θ_i: θ_nominal (D4), its mass/inertia entries scaled per agent by theta_scale (D35)
+        self._theta_true[idx] = np.array([true_theta(sc.model, sc.theta_scale, sc.N) for sc in distinct])[inv]
+        self._ref_params[idx] = np.array([reference_params(sc.reference)[1] for sc in distinct])[inv]
+        laws = [disturbances.law(sc.perturbation) for sc in distinct]
+        self._process[idx] = np.array([law[0] for law in laws], dtype=np.int64)[inv]
+        self._process_params[idx] = np.array([law[1] for law in laws])[inv]
+        self._levels[idx] = np.array(
+            [np.ones(self.N) if sc.perturbation.levels is None else sc.perturbation.levels for sc in distinct]
+        )[inv]
         self._num_slots[idx] = np.array([sc.num_slots for sc in distinct], dtype=np.int64)[inv]
         self._mismatch[idx] = np.array([sc.mismatch for sc in distinct])[inv]
         self._scenario_dmax[idx] = np.array([sc.perturbation.dmax for sc in distinct])[inv]
@@ -456,9 +496,13 @@ class BatchSimulator:
         """(e_i^i, ė_i^i) = (q̂_i − q_i, q̂̇_i − q̇_i), each [B, N, n]."""
         return self.q_hat - self.q, self.qd_hat - self.qd
 
+    def leader_reference(self) -> tuple[np.ndarray, np.ndarray]:
+        """(q₁*, q̇₁*) of each episode's own reference (D36) at its current time, each [B, n]."""
+        return reference_at(self._ref_mode, self._ref_params, self.slots * self.dt, self.q1s0)
+
     def reference(self) -> tuple[np.ndarray, np.ndarray]:
         """(q_i*, q̇_i*) at the current time, each [B, N, n] (zeros and q1s0-based for formation only)."""
-        q1s, q1sd = reference_batch(self._system.reference, self.slots * self.dt, self.q1s0)
+        q1s, q1sd = self.leader_reference()
         qs = agent_targets(q1s, self._offsets)
         qsd = np.broadcast_to(q1sd[:, None, :], qs.shape).copy()
         return qs, qsd
@@ -511,7 +555,7 @@ class BatchSimulator:
                 raise ValueError(f"dmax: got {dmax!r}, expected finite values >= 0")
         else:
             dm = self._scenario_dmax[idx]
-        self.dmax[idx] = dm[:, None] * self._levels
+        self.dmax[idx] = dm[:, None] * self._levels[idx]
         for b, s in zip(idx.tolist(), seeds, strict=True):
             self.seeds[b] = s
             self._rngs[b] = np.random.default_rng(s)
@@ -568,12 +612,12 @@ class BatchSimulator:
         state = self._d_state[refill]
         out = np.empty((refill.size, _CHUNK, self.N, self.n))
         disturbances.fill(
-            self._process,
+            self._process[refill],
             self._d_keys[refill],
             self._d_start[refill],
             self.dmax[refill],
             float(self.dt),
-            self._process_params,
+            self._process_params[refill],
             state,
             out,
         )
@@ -647,6 +691,7 @@ class BatchSimulator:
         "X", "theta_msg", "q1s0", "slots", "messages", "last_broadcast", "diverged", "delivered",
         "P", "eps0", "gbar", "sbar", "sides", "_ctc",
         "_q0", "_qd0", "_offsets", "_theta_true", "_num_slots", "_mismatch", "_scenario_dmax", "dmax",
+        "_levels", "_process", "_process_params", "_ref_params",
         "_d", "_d_pos", "_d_keys", "_d_start", "_d_state", "_started",
     )  # fmt: skip
     #: [B, …] arrays that are not an episode's state: constants and scratch.

@@ -34,7 +34,7 @@ import numpy as np
 from etc_marl.core.layout import LHS1, LHS2, RHS1, RHS2
 from etc_marl.core.metrics import r_com
 from etc_marl.core.observation import OBS_DIM, check_normalization, local_observations
-from etc_marl.core.reference import agent_targets, reference_batch
+from etc_marl.core.reference import agent_targets
 from etc_marl.core.simulator import DEFAULT_BOUND, BatchSimulator, episode_seeds
 from etc_marl.envs.actions import ActionSpec, agent_namer, validate, validate_one
 from etc_marl.envs.source import drawn_shared_field, eta_upper, resolve_family, team_size_field
@@ -70,8 +70,9 @@ def _family_mode(fam, B: int) -> str:
         path,
         value,
         f"a fixed value in a batch of {B} episodes: the episodes of one simulator share the model, N, dt, "
-        "substeps, estimator, gains, trigger, reference and the perturbation's law (D32; T, starts, offsets, K, "
-        "D_max and the mismatch may be drawn); fix it, or run one episode per simulator (num_envs = 1; "
+        "substeps, estimator, gains, trigger, the reference's mode and the perturbation's frame (D32, D36; T, "
+        "starts, offsets, K, θ, D_max, the mismatch, the perturbation's process and levels and a manoeuvre may "
+        "be drawn); fix it, or run one episode per simulator (num_envs = 1; "
         "SharedPolicyVecEnv: one episode per team size)",
     )
 
@@ -373,7 +374,8 @@ class FormationBatch:
         sim = self.sim
         if self.scenario.reference is None:
             return np.zeros_like(sim.q)
-        q1s, _ = reference_batch(self.scenario.reference, sim.slots * sim.dt, sim.q1s0)
+        # each episode's own reference (D36: a batch's manoeuvres may differ) and offsets
+        q1s, _ = sim.leader_reference()
         offsets = sim.episode_offsets if self.mode == "missions" else sim.offsets
         return sim.q - agent_targets(q1s, offsets)
 

@@ -21,7 +21,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from etc_marl.core.simulator import SHARED_FIELDS
+from etc_marl.core.simulator import SHARED_FIELDS, SHARED_PERTURBATION
 from etc_marl.scenario import PRESETS, Scenario, ScenarioError, resolve_scenario
 from etc_marl.scenario.families import FAMILIES, family
 from etc_marl.scenario.family import DISTRIBUTIONS, Family
@@ -184,8 +184,10 @@ def drawn_shared_field(fam: Family) -> tuple[str, Any] | None:
     """(path, distribution) of the first field ``fam`` draws that the episodes of one BatchSimulator batch must
     share (``SHARED_FIELDS`` of :mod:`etc_marl.core.simulator` and the perturbation's law, D32), or None.
 
-    The team size N is not looked at here (:func:`team_size_field`); T, starts, offsets, K, D_max and the
-    mismatch level may differ between the episodes of a batch.
+    The team size N is not looked at here (:func:`team_size_field`); T, starts, offsets, K, the true θ, D_max,
+    the mismatch level, the perturbation's process, parameters and levels, and a manoeuvre's kind and
+    parameters may differ between the episodes of a batch (D36). A drawn reference is shared unless every
+    option is a manoeuvre (the reference's mode is the batch's).
     """
     spec = fam.spec
     for key in SHARED_FIELDS:
@@ -194,8 +196,21 @@ def drawn_shared_field(fam: Family) -> tuple[str, Any] | None:
         found = _first_distribution(spec[key], key)
         if found is not None:
             return found
-    pert = {k: v for k, v in spec.get("perturbation", {}).items() if k != "dmax"}
+    ref = spec.get("reference")
+    found = _first_distribution(ref, "reference")
+    if found is not None and not _only_manoeuvres(ref):
+        return found
+    pert = {k: v for k, v in spec.get("perturbation", {}).items() if k in SHARED_PERTURBATION}
     return _first_distribution(pert, "perturbation")
+
+
+def _only_manoeuvres(ref: Any) -> bool:
+    """Whether every reference a family's ``reference`` entry can draw is a manoeuvre (kind lissajous or legs,
+    written out: a drawn kind counts as not)."""
+    if _is_distribution(ref):
+        ((kind, arg),) = ref.items()
+        return kind == "choice" and all(_only_manoeuvres(option) for option in arg)
+    return isinstance(ref, dict) and ref.get("kind", "paper") in ("lissajous", "legs")
 
 
 def require_one_team_size(fam: Family, form: str, why: str) -> None:

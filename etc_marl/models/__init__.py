@@ -22,6 +22,17 @@ def theta_nominal(model: str) -> np.ndarray:
     return MODELS[model].THETA_NOMINAL.copy()
 
 
+def true_theta(model: str, scale, N: int) -> np.ndarray:
+    """The true θ_i of N agents [N, p]: θ_nominal (D4), with the entries of each model's ``MASS_INERTIA`` (the
+    mass and inertia parameters) multiplied by agent i's factor scale[i] (D35); ``scale`` None: θ_nominal."""
+    nominal = MODELS[model].THETA_NOMINAL
+    theta = np.broadcast_to(nominal, (N, nominal.shape[0])).copy()
+    if scale is not None:
+        cols = list(MODELS[model].MASS_INERTIA)
+        theta[:, cols] = nominal[cols] * np.asarray(scale, dtype=np.float64)[:, None]
+    return theta
+
+
 @njit(cache=True, _nrt=False, inline="always")
 def mass_mul(model, theta, r, o, q, x):
     """M(q) x with M built from θ = theta[r, o:o+p] (eq. 2)."""

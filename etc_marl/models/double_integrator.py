@@ -15,6 +15,9 @@ from etc_marl.core import vec3
 N_DIM = 2
 N_PARAMS = 2
 THETA_NOMINAL = np.array([1.0, 0.1])
+#: The mass parameter(s) of θ, which a per-agent ``theta_scale`` multiplies (D35): θ₁, the mass. θ₂ is a
+#: quadratic drag coefficient (C = θ₂‖q̇‖I, not a Coriolis matrix built from the mass), left as it is.
+MASS_INERTIA = (0,)
 
 
 @njit(cache=True, _nrt=False, inline="always")

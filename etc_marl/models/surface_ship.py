@@ -30,6 +30,11 @@ THETA_NOMINAL = np.array([
     0.72, 0.86, -0.11, -0.11, -0.5,              # D_b (D_b[3,3] = −0.5 as printed, D5)
 ])
 # fmt: on
+#: The mass and inertia parameters of θ, which a per-agent ``theta_scale`` multiplies (D35): M_b's five entries
+#: (rigid body and added mass) and C_b's six, which are M_b's entries with signs (c13v = −m22, c13r = −m23,
+#: c23u = m11, c31v = m22, c31r = m23, c32u = −m11: the Coriolis–centripetal matrix of M_b, so it scales with
+#: it). D_b (the damping) is left as it is.
+MASS_INERTIA = tuple(range(11))
 #: For each parameter, the (matrix, row, column) of the paper's Hadamard mismatch Ξ it belongs to
 #: (matrix 0 = Ξ^M, 1 = Ξ^C, 2 = Ξ^D). c13v and c13r share C_b's entry (1,3), c31v and c31r share (3,1):
 #: (1 + 0.1 Ξ) ⊙ C_b multiplies the whole entry, so θ̄(0) = θ ⊙ (1 + 0.1 Ξ) reproduces it exactly.

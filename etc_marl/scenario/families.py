@@ -12,6 +12,11 @@ D_max and the horizon T ∈ {2, 4, 6} s.
   constant-speed circle is a steady state, where periodic broadcasting is hard to beat.
 * ``di-gusts``, ``ss-gusts``: the formation families with gusty perturbations (``perturbation.process =
   "gusts"``, D30): drawn mean calm and gust durations and calm level.
+* ``ss-mixed-team``: ss-formation-family with a mixed team (D35): agent i's true mass and inertia (M_b and its
+  C_b) are θ_nominal's times a factor drawn uniform in [0.9, 1.1] per agent, A4's bounds, while every agent's
+  controller starts from θ_nominal (mismatch Ξ as the paper's) — one shared policy must serve ships of
+  different masses. Theorem 1's k_M and k_C are those of the heaviest possible ship (1.1 × the paper's) and
+  k_s its bound 1 + k_p(k_M + 1), the same on every draw, so a family's draws run in one batch (D32).
 
 docs/ENVIRONMENT.md ("Scenario families") lists what each draws.
 """
@@ -22,7 +27,7 @@ import math
 
 from etc_marl.scenario.family import Family
 from etc_marl.scenario.presets import preset
-from etc_marl.scenario.schema import ScenarioError
+from etc_marl.scenario.schema import MODEL_BOUNDS, ScenarioError
 
 __all__ = ["FAMILIES", "family"]
 
@@ -81,6 +86,19 @@ def _gusty(base: str, dmax: list[float]) -> dict:
     return {**d, "perturbation": {**d["perturbation"], **_GUSTS}}
 
 
+#: The per-agent mass/inertia factors of ss-mixed-team (D35): A4's whole box.
+_MIXED_TEAM = (0.9, 1.1)
+
+
+def _mixed_team(base: str, dmax: list[float]) -> dict:
+    d = _mission(base, dmax)
+    top = _MIXED_TEAM[1]
+    kM, kC = MODEL_BOUNDS[d["model"]]
+    gains = {**d["gains"], "kM": kM * top, "kC": kC * top}
+    gains["ks"] = 1.0 + gains["kp"] * (gains["kM"] + 1.0)  # Theorem 1's bound for the heaviest ship
+    return {**d, "gains": gains, "theta_scale": {"each": {"uniform": list(_MIXED_TEAM)}}}
+
+
 def _family_dicts() -> dict[str, dict]:
     return {
         # The DI formation preset's system (constant estimator, η = 5) on drawn missions, D_max ∈ [2, 10].
@@ -93,6 +111,8 @@ def _family_dicts() -> dict[str, dict]:
         # The formation families under gusts.
         "di-gusts": _gusty("di-formation", [2.0, 10.0]),
         "ss-gusts": _gusty("ss-formation", [5.0, 40.0]),
+        # The ship formation family with a mixed team: per-agent mass/inertia factors in [0.9, 1.1] (D35).
+        "ss-mixed-team": _mixed_team("ss-formation", [5.0, 40.0]),
     }
 
 

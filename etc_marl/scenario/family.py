@@ -21,6 +21,9 @@ may be given as a distribution instead of a value, and two family-only fields ge
 ``initial_positions = { around = { spread = 1 } }``     the formation, each agent displaced by up to ``spread``
 ``reference = { choice = [{ kind = "legs",``            one of the options; an option may itself be a
 ``    speed = { uniform = [2, 5] } }, ...] }``          distribution or a table holding some (drawn in turn)
+``theta_scale = { each = { uniform = [0.9, 1.1] } }``   one value per agent, each drawn from the distribution
+                                                        on its own stream (agent i's: path ``theta_scale[i]``);
+                                                        also ``perturbation.levels = { each = ... }`` (D35)
 =====================================================  ===========================================================
 
 Generator parameters may themselves be distributions (``side = { uniform = [1.5, 3] }``). See
@@ -61,6 +64,8 @@ __all__ = ["DISTRIBUTIONS", "Family"]
 #: The distributions a field may be given as.
 DISTRIBUTIONS = ("choice", "loguniform", "randint", "uniform")
 _FAMILY_KEYS = ("formation", "graph")
+#: The per-agent fields that may be given as ``{ each = <distribution> }``: N values, one per agent (D35).
+PER_AGENT = ("theta_scale", "perturbation.levels")
 _MATRICES = ("initial_positions", "initial_velocities", "offsets", "K")
 
 
@@ -161,6 +166,11 @@ class Family:
             else:
                 params = _sample_tree(dict(params), "initial_positions.around", seed)
                 data["initial_positions"] = starts_around(offsets, rng=rng, **params).tolist()
+        for path in PER_AGENT:  # one draw per agent, each from its own stream
+            table, _, key = path.rpartition(".")
+            holder = data.get(table) if table else data
+            if isinstance(holder, dict) and _is_each(holder.get(key)):
+                holder[key] = [_sample_value(holder[key]["each"], f"{path}[{i}]", seed) for i in range(N)]
         rest = {k: v for k, v in data.items() if k not in _MATRICES}
         data.update(_sample_tree(rest, "", seed))
         data["name"] = f"{self.name}@{seed}"
@@ -285,7 +295,23 @@ def _check_distribution(value: dict, path: str) -> None:
         raise ScenarioError(path, value, "loguniform = [lo, hi] with 0 < lo <= hi")
 
 
+def _is_each(value: Any) -> bool:
+    return isinstance(value, dict) and len(value) == 1 and next(iter(value)) == "each"
+
+
+def _sample_value(value: Any, path: str, seed: int) -> Any:
+    """A distribution's draw on the stream of ``path``, or the value itself."""
+    return _sample(value, path, seed) if _is_distribution(value) else value
+
+
 def _walk_check(tree: Any, path: str) -> None:
+    if path in PER_AGENT and _is_each(tree):
+        inner = tree["each"]
+        if isinstance(inner, dict) and not _is_distribution(inner):
+            raise ScenarioError(f"{path}.each", inner, f"a value or a distribution, one of {list(DISTRIBUTIONS)}")
+        if _is_distribution(inner):
+            _check_distribution(inner, f"{path}.each")
+        return
     if isinstance(tree, dict):
         if len(tree) == 1 and not _is_distribution(tree) and path and not _known_table(path):
             ((key, _),) = tree.items()

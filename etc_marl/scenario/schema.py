@@ -12,6 +12,8 @@ A scenario file maps one to one onto these dataclasses::
     offsets = [[...], ...]       # N × n, p_i: r*_ij = p_i − p_j (D1)
     K = [[...], ...]             # N × N spring coefficients, symmetric, zero diagonal, connected graph
     mismatch = 0.1               # θ̄_i(0) = θ_nominal ⊙ (1 + mismatch·Ξ_i), Ξ_i iid ±1 (0 for DI by default)
+    theta_scale = [...]          # optional, N factors: agent i's true mass and inertia are θ_nominal's times
+                                 # theta_scale[i] (D35; absent: every agent is θ_nominal, D4)
     allow_outside_theorem = false
     name = "custom"
     [gains]   kp, kg, ks [1 + kp(kM + 1)], k0 [0], b [1/kg], gamma [0], kM, kC [the model's],
@@ -78,6 +80,12 @@ reference.origin                          [x, y], numbers in [−1e4, 1e4] m; po
 reference (the ship on a lissajous)       a speed ≥ 5 % of its peak on [0, T] (its heading follows the
                                           velocity, D31)
 mismatch                                  a number in [0, 1)
+theta_scale                               absent, or N numbers in [0.9, 1.1] (A4's bounds θ_nominal(1 ∓ 0.1), D3,
+                                          which Theorem 1 assumes the true θ_i lies in); they multiply the mass
+                                          and inertia entries of θ (DI: θ₁; ship: M_b and its C_b, D35). The
+                                          defaults of gains.kM (and the ship's kC) grow with the heaviest
+                                          agent, max(1, max_i theta_scale[i]) times the model's; a smaller
+                                          kM or kC is refused unless allow_outside_theorem = true
 name                                      a string
 ========================================  ======================================================================
 
@@ -116,6 +124,12 @@ __all__ = [
 MODEL_DIMS = {"DI": 2, "SS": 3}
 #: k_M, k_C printed in the paper's "Simulation results" for each model.
 MODEL_BOUNDS = {"DI": (1.0, 0.1), "SS": (33.8, 43.96)}
+#: A4's relative bound on the true θ (D3; etc_marl.core.triggering.THETA_BOUND, which a test keeps equal): a
+#: theta_scale factor lies in [1 − THETA_SCALE_BOUND, 1 + THETA_SCALE_BOUND].
+THETA_SCALE_BOUND = 0.1
+#: Whether the model's C(q, q̇) bound k_C grows with the mass (D35): the ship's C_b is built from M_b's
+#: entries; the DI's C = θ₂‖q̇‖I is a drag that does not.
+_KC_SCALES_WITH_MASS = {"DI": False, "SS": True}
 #: Relative slack when comparing gains against Theorem 1's bounds: the paper's own k_s sits exactly on
 #: the bound, and a value written in a file (209.8) differs from 1 + 6·34.8 in the last bit.
 _BOUND_RTOL = 1e-9
@@ -353,6 +367,20 @@ def _check_graph(K: np.ndarray) -> None:
         raise ScenarioError("K", K.tolist(), f"a connected graph (agents {missing} are not reachable from agent 0)")
 
 
+def _theta_scale(value: Any, N: int) -> tuple[float, ...]:
+    """theta_scale as N floats in A4's [1 − THETA_SCALE_BOUND, 1 + THETA_SCALE_BOUND] (D3, D35)."""
+    lo, hi = 1.0 - THETA_SCALE_BOUND, 1.0 + THETA_SCALE_BOUND
+    expected = (
+        f"{N} factors in [{_fmt(lo)}, {_fmt(hi)}], one per agent (the true θ_i within A4's bounds "
+        f"θ_nominal(1 ∓ {_fmt(THETA_SCALE_BOUND)}), D3, D35)"
+    )
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if not isinstance(value, list | tuple) or len(value) != N:
+        raise ScenarioError("theta_scale", value, expected)
+    return tuple(_number(f"theta_scale[{i}]", x, lo, hi, note=f" ({expected})") for i, x in enumerate(value))
+
+
 def _set(obj: Any, name: str, value: Any) -> None:
     object.__setattr__(obj, name, value)  # frozen dataclasses: normalised values are written once, here
 
@@ -571,6 +599,7 @@ class Scenario:
     reference: Reference | None = None
     allow_outside_theorem: bool = False
     name: str = "custom"
+    theta_scale: tuple | None = None  # agent i's mass/inertia factor (D35); None: θ_nominal for every agent (D4)
 
     def __post_init__(self) -> None:
         model = _choice("model", self.model, tuple(MODEL_DIMS), f"one of {sorted(MODEL_DIMS)}")
@@ -591,6 +620,8 @@ class Scenario:
 
         allow = _flag("allow_outside_theorem", self.allow_outside_theorem)
         _set(self, "allow_outside_theorem", allow)
+        if self.theta_scale is not None:
+            _set(self, "theta_scale", _theta_scale(self.theta_scale, N))
         _set(self, "gains", self._resolve_gains(allow))
         for key, cls in (("trigger", Trigger), ("perturbation", Perturbation)):
             if not isinstance(getattr(self, key), cls):
@@ -638,8 +669,23 @@ class Scenario:
         if not isinstance(g, Gains):
             raise ScenarioError("gains", g, "a Gains (Scenario.from_dict reads a table)")
         kM_default, kC_default = MODEL_BOUNDS[self.model]
-        kM = kM_default if g.kM is None else g.kM
-        kC = kC_default if g.kC is None else g.kC
+        # Theorem 1 bounds ‖M_i‖ ≤ k_M and ‖C_i‖ ≤ k_C‖q̇‖ for every agent: the model's bounds are the nominal
+        # agent's, and a heavier one (theta_scale > 1) scales them (D35)
+        heaviest = 1.0 if self.theta_scale is None else max(1.0, *self.theta_scale)
+        kM_need = kM_default * heaviest
+        kC_need = kC_default * heaviest if _KC_SCALES_WITH_MASS[self.model] else kC_default
+        kM = kM_need if g.kM is None else g.kM
+        kC = kC_need if g.kC is None else g.kC
+        if heaviest > 1.0 and not allow:
+            for key, value, need in (("kM", kM, kM_need), ("kC", kC, kC_need)):
+                if value < need * (1 - _BOUND_RTOL):
+                    raise ScenarioError(
+                        f"gains.{key}",
+                        value,
+                        f"{key} >= {need:.6g}, the model's bound times the heaviest agent's theta_scale "
+                        f"{heaviest:g} (Theorem 1, D35); leave it out to get that default, or set "
+                        "allow_outside_theorem = true to run anyway",
+                    )
         ks_min = 1.0 + g.kp * (kM + 1.0)
         ks = ks_min if g.ks is None else g.ks
         g = dataclasses.replace(g, kM=kM, kC=kC, ks=ks)  # re-validated: the default ks may leave the range
@@ -722,6 +768,8 @@ class Scenario:
                 value = {k: v for k, v in dataclasses.asdict(value).items() if v is not None}
                 if value.get("projection") is False:
                     del value["projection"]
+            elif f.name == "theta_scale":
+                value = list(value)
             elif isinstance(value, tuple):
                 value = [list(row) for row in value]
             out[f.name] = value
