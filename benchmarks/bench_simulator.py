@@ -8,6 +8,8 @@ Mixed missions (D32): B = 4096 episodes of 4096 different draws of ``di-formatio
 (graphs with 1–3 random chords, T ∈ {2, 4, 6} s, D_max ∈ [2, 10], starts in [−6, 6]²) in one batch, against
 single-scenario batches of the same system: the preset and a few of the same draws, each alone in a batch of
 4096. Only the slots of running episodes count (a mixed batch's 2 s episodes stop while its 6 s ones go on).
+The same for ``di-gusts`` (each draw also its own gust law, D36) and ``di-manoeuvre`` (each its own
+Lissajous or legs reference), against their draws alone (``--families`` chooses).
 
 Targets (issue 2): DI, accurate estimator, B = 4096: ≥ 5 M agent-slots/s; B = 1: ≥ 20 000 episode-slots/s.
 Scenario families: a mixed batch costs at most 10 % more per agent-slot than a single-scenario batch.
@@ -65,18 +67,51 @@ def team_family(name: str, N: int) -> Family:
     return Family(spec, name=f"{name}-N{N}")
 
 
-def family_rows(min_s: float, repeats: int, B: int = 4096, alone: int = 4) -> list[dict]:
-    """The mixed batch of B draws, the preset alone and ``alone`` of the same draws each alone in a batch of B,
-    measured in turn ``repeats`` times (the machine's load drifts: alternating keeps it out of the ratios);
-    each row holds the mean rate and CPU time over the repeats and the runs' spread."""
-    draws = team_family("di-formation-family", 6).draws(range(B))
-    runs: list[tuple[str, object, int | None]] = [
-        ("family N=6 mixed", draws, None),
-        ("preset alone", preset("di-formation"), B),
-    ]
-    for s in range(alone):
-        edges = int(np.count_nonzero(draws[s].array("K"))) // 2
-        runs.append((f"draw {s} alone (T={draws[s].T:g}, E={edges})", draws[s], B))
+#: Each family measured, and the preset its "preset alone" row runs (None: no such row).
+FAMILY_PRESETS = {"di-formation-family": "di-formation", "di-gusts": None, "di-manoeuvre": None}
+
+
+def _describe(sc) -> str:
+    """A draw's label: its horizon, number of edges and what else the family draws."""
+    edges = int(np.count_nonzero(sc.array("K"))) // 2
+    extra = ""
+    if sc.perturbation.process != "iid":
+        extra = f", {sc.perturbation.process} calm={sc.perturbation.calm:.2f} gust={sc.perturbation.gust:.2f}"
+    if sc.reference is not None:
+        extra += f", {sc.reference.kind}"
+    return f"T={sc.T:g}, E={edges}{extra}"
+
+
+def _representative(draws: list, k: int) -> list[int]:
+    """k draws, taken in turn from each reference kind the family draws (di-manoeuvre: lissajous and legs, which
+    cost differently per slot), so that the draws alone stand for the mixed batch's share of each kind."""
+    kinds: dict[object, list[int]] = {}
+    for s, sc in enumerate(draws):
+        kinds.setdefault(None if sc.reference is None else sc.reference.kind, []).append(s)
+    picked: list[int] = []
+    while len(picked) < k and any(kinds.values()):
+        for idx in kinds.values():
+            if len(picked) < k and idx:
+                picked.append(idx.pop(0))
+    return sorted(picked)
+
+
+def family_rows(
+    min_s: float, repeats: int, B: int = 4096, alone: int = 4, name: str = "di-formation-family"
+) -> list[dict]:
+    """The mixed batch of B draws of ``name`` (N = 6), the preset alone (if the family has one in
+    :data:`FAMILY_PRESETS`) and ``alone`` of the same draws each alone in a batch of B, measured in turn
+    ``repeats`` times (the machine's load drifts: alternating keeps it out of the ratios); each row holds the
+    mean rate and CPU time over the repeats and the runs' spread."""
+    draws = team_family(name, 6).draws(range(B))
+    runs: list[tuple[str, object, int | None]] = [(f"{name} N=6 mixed", draws, None)]
+    if any(sc.reference is not None for sc in draws):  # the same batch with its episodes in order of kind
+        by_kind = sorted(draws, key=lambda sc: sc.reference.kind)
+        runs.append((f"{name} N=6 mixed, in order of kind", by_kind, None))
+    if FAMILY_PRESETS[name] is not None:
+        runs.append(("preset alone", preset(FAMILY_PRESETS[name]), B))
+    for s in _representative(draws, alone):
+        runs.append((f"draw {s} alone ({_describe(draws[s])})", draws[s], B))
     got: dict[str, list[dict]] = {label: [] for label, _, _ in runs}
     for _ in range(repeats):
         for label, sc, b in runs:
@@ -94,8 +129,10 @@ def family_rows(min_s: float, repeats: int, B: int = 4096, alone: int = 4) -> li
                 seconds=sum(r["seconds"] for r in rs),
             )
         )
+    if name != "di-formation-family":
+        return rows
     sim = BatchSimulator(draws)
-    others = team_family("di-formation-family", 6).draws(range(B, 2 * B))
+    others = team_family(name, 6).draws(range(B, 2 * B))
     start = time.perf_counter()
     sim.reset(seed=0, scenarios=others)
     install = time.perf_counter() - start
@@ -111,6 +148,11 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="shorter runs")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--only", choices=("presets", "family"), help="run one of the two parts")
+    ap.add_argument(
+        "--families",
+        default=",".join(FAMILY_PRESETS),
+        help=f"the families of the family part ({', '.join(FAMILY_PRESETS)})",
+    )
     args = ap.parse_args()
     min_s = 0.5 if args.quick else 3.0
     rows = []
@@ -127,21 +169,25 @@ def main() -> None:
                         f"agent-slots/s {r['agent_slots_per_s']:>12,.0f}",
                         flush=True,
                     )
-    if args.only != "presets":
-        fam = family_rows(min_s, 1 if args.quick else 2)
+    for name in args.families.split(",") if args.only != "presets" else ():
+        if name not in FAMILY_PRESETS:
+            ap.error(f"--families: got {name!r}, expected names from {list(FAMILY_PRESETS)}")
+        fam = family_rows(min_s, 1 if args.quick else 2, name=name)
         for r in fam:
-            r.update(model="DI", estimator="constant")
+            r.update(model="DI", estimator="constant", family=name)
             if not args.json and "agent_slots_per_s" in r:
                 spread = "/".join(f"{x / 1e6:.2f}" for x in r["agent_slots_per_s_runs"])
                 print(
-                    f"DI constant B={r['B']:5d}  {r['label']:32s} agent-slots/s {r['agent_slots_per_s']:>12,.0f} "
+                    f"DI constant B={r['B']:5d}  {r['label']:60s} agent-slots/s {r['agent_slots_per_s']:>12,.0f} "
                     f"(runs {spread} M)   CPU µs/agent-slot {r['cpu_us_per_agent_slot']:.3f}",
                     flush=True,
                 )
             elif not args.json:
                 print(f"{r['label']}: {r['seconds']:.3f} s (a reset keeping them: {r['plain_reset_seconds']:.3f} s)")
-        mixed, alone = fam[0], [r for r in fam[2:] if "agent_slots_per_s" in r]
-        for against, ref in (("draws", alone), ("preset", [fam[1]])):
+        mixed = fam[0]
+        alone = [r for r in fam if r["label"].startswith("draw ")]
+        refs = [("draws", alone)] + [("preset", [r]) for r in fam if r["label"] == "preset alone"]
+        for against, ref in refs:
             for key, per_slot in (
                 ("wall", lambda r: 1.0 / r["agent_slots_per_s"]),
                 ("cpu", lambda r: r["cpu_us_per_agent_slot"]),
@@ -149,7 +195,10 @@ def main() -> None:
                 extra = 100 * (per_slot(mixed) / np.mean([per_slot(r) for r in ref]) - 1.0)
                 mixed[f"extra_{key}_percent_vs_{against}"] = float(extra)
                 if not args.json:
-                    print(f"mixed batch: {extra:+.1f} % {key} time per agent-slot against the {against} alone (mean)")
+                    print(
+                        f"{name} mixed batch: {extra:+.1f} % {key} time per agent-slot against the {against} "
+                        "alone (mean)"
+                    )
         rows += fam
     meta = {
         "date": time.strftime("%Y-%m-%d"),

@@ -107,7 +107,13 @@ def test_family_compare_batches_the_gusts_and_manoeuvre_draws_by_team_size():
     for name in ("di-gusts", "di-manoeuvre", "ss-gusts"):
         draws = family(name).draws(range(5_000_000, 5_000_040))
         groups = batches(draws)
-        assert [draws[g[0]].N for g in groups] == sorted({sc.N for sc in draws}), name  # one batch per N
+        assert sorted(draws[g[0]].N for g in groups) == sorted({sc.N for sc in draws}), name  # one batch per N
+        for g in groups:  # in order of the reference's kind (the kernel switches kind once per batch)
+            kinds = [draws[d].reference.kind for d in g] if name == "di-manoeuvre" else []
+            assert kinds == sorted(kinds)
+    # a random policy keeps the batches of before D36: one per perturbation law and reference
+    draws = family("di-gusts").draws(range(5_000_000, 5_000_010))
+    assert batches(draws, by_law=True) == [[d] for d in sorted(range(10), key=lambda d: (draws[d].N, d))]
 
 
 def test_an_env_batch_takes_a_family_of_drawn_gusts_and_manoeuvres():
@@ -124,3 +130,13 @@ def test_an_env_batch_takes_a_family_of_drawn_gusts_and_manoeuvres():
                 one = FormationBatch(fam.draw(1 + b), 1)
                 one.reset([1 + b])
                 np.testing.assert_array_equal(errs[b], one.tracking_errors()[0])
+
+
+def test_an_env_batch_refuses_a_family_that_may_draw_the_papers_reference():
+    """The reference's mode stays shared: a family whose reference may be the paper's circle or a manoeuvre
+    cannot run B > 1 episodes in one simulator, and the error names the field."""
+    spec = team_family("di-manoeuvre", 4).to_dict()
+    spec["reference"] = {"choice": [{"kind": "paper"}, {"kind": "lissajous"}]}
+    with pytest.raises(ScenarioError, match=r"'reference'.*fixed value in a batch of 2 episodes"):
+        FormationBatch(Family(spec), 2)
+    assert FormationBatch(Family(spec), 1).mode == "rebuild"

@@ -230,9 +230,16 @@ def batches(scenarios: Sequence[Scenario], batch: str = "auto", *, by_law: bool 
     if batch == "loop":
         return [[d] for d in range(len(scenarios))]
     groups: dict[tuple, list[int]] = {}
-    for d, sc in enumerate(scenarios):
-        groups.setdefault(_system_key(sc, by_law), []).append(d)
-    return sorted(groups.values(), key=lambda idx: (scenarios[idx[0]].N, idx[0]))
+    # a batch's draws in order of their reference's kind: the kernel then switches kind once, not from episode
+    # to episode (3–6 % of a di-manoeuvre slot, docs/PERFORMANCE.md); an episode does not depend on its place
+    order = sorted(range(len(scenarios)), key=lambda d: (_kind(scenarios[d]), d)) if not by_law else None
+    for d in order or range(len(scenarios)):
+        groups.setdefault(_system_key(scenarios[d], by_law), []).append(d)
+    return sorted(groups.values(), key=lambda idx: (scenarios[idx[0]].N, min(idx)))
+
+
+def _kind(sc: Scenario) -> str:
+    return "" if sc.reference is None else sc.reference.kind
 
 
 def run_draws(

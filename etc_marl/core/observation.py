@@ -128,7 +128,7 @@ def local_observations(sim, normalization: str = "symlog", out: np.ndarray | Non
     """Every agent's local view [B, N, OBS_DIM] (float32) from a BatchSimulator at its current time."""
     if out is None:
         out = np.empty((sim.B, sim.N, OBS_DIM), dtype=np.float32)
-    # the reference is one of the fields a batch's episodes share (D32): episode 0's is every episode's
+    # whether there is a reference is shared by a batch's episodes (D32, D36); sim.reference() is each one's own
     if sim.scenarios[0].reference is None:
         qs = sim.q  # ε_i is reported as 0 without a reference: q itself stands for q_i*
         qsd = np.zeros((sim.B, sim.n))
