@@ -24,8 +24,8 @@ velocity or position mode, or a manoeuvre) and :data:`SHARED_PERTURBATION` (the 
 graph per episode, :class:`~etc_marl.core.formation.Graphs`, and α_M of each K), true θ ([B, N, p]: θ_nominal
 with each agent's ``theta_scale``, D35), horizon T, D_max, mismatch level, perturbation law (process id [B],
 parameters [B, 4], levels [B, N]) and manoeuvre (kind, mode and parameters: one row per episode).
-``BatchSimulator(list_of_scenarios)`` starts with one per episode, ``reset(scenarios=...)`` installs others; a scenario that differs from the batch in a shared field is
-refused with a ScenarioError naming the field and both values. An episode's arithmetic depends only on its own
+``BatchSimulator(list_of_scenarios)`` starts with one per episode, ``reset(scenarios=...)`` installs others; a
+scenario that differs from the batch in a shared field is refused with a ScenarioError naming the field and both values. An episode's arithmetic depends only on its own
 scenario and seed, so a mixed batch equals its episodes run one at a time, bit for bit, and a batch of one
 scenario is what it was before missions could differ. Per-episode views: ``scenarios``,
 ``episode_num_slots``, ``episode_offsets``, ``graphs``, ``alpha_M``, ``bounds``; the single-valued
