@@ -16,21 +16,21 @@ N initial messages and integrates slot 0, so an episode has T/Δt − 1 decision
 Each episode keeps its own clock (``slots`` [B]), so ``reset(episodes=...)`` restarts some episodes while
 the others go on, as an autoresetting vector environment needs.
 
-Missions (D32, D36): the episodes of one batch may hold different scenarios of one system. They share what
-the compiled kernel takes as constants and the state's layout — :data:`SHARED_FIELDS` (model, hence n; N;
-Δt; substeps; estimator; gains; trigger), the reference's mode (formation only, the paper's circle in
-velocity or position mode, or a manoeuvre) and :data:`SHARED_PERTURBATION` (the frame); :func:`system_key`
-— and each has its own starts, velocities, offsets, K (weights and graph: the kernel holds one padded CSR
-graph per episode, :class:`~etc_marl.core.formation.Graphs`, and α_M of each K), true θ ([B, N, p]: θ_nominal
-with each agent's ``theta_scale``, D35), horizon T, D_max, mismatch level, perturbation law (process id [B],
-parameters [B, 4], levels [B, N]) and manoeuvre (kind, mode and parameters: one row per episode).
+Missions (D32, D36): the episodes of one batch may hold different scenarios of one system. They share what the
+compiled kernel takes as constants and the state's layout — :data:`SHARED_FIELDS` (model, hence n; N; Δt; substeps;
+estimator; gains; trigger), the reference's mode (formation only, the paper's circle in velocity or position mode,
+or a manoeuvre) and :data:`SHARED_PERTURBATION` (the frame); :func:`system_key` — and each has its own starts,
+velocities, offsets, K (weights and graph: the kernel holds one padded CSR graph per episode,
+:class:`~etc_marl.core.formation.Graphs`, and α_M of each K), true θ ([B, N, p]: θ_nominal with each agent's
+``theta_scale``, D35), horizon T, D_max, mismatch level, perturbation law (process id [B], parameters [B, 4],
+levels [B, N]) and manoeuvre (kind, mode and parameters: one row per episode).
 ``BatchSimulator(list_of_scenarios)`` starts with one per episode, ``reset(scenarios=...)`` installs others; a
-scenario that differs from the batch in a shared field is refused with a ScenarioError naming the field and both values. An episode's arithmetic depends only on its own
-scenario and seed, so a mixed batch equals its episodes run one at a time, bit for bit, and a batch of one
-scenario is what it was before missions could differ. Per-episode views: ``scenarios``,
-``episode_num_slots``, ``episode_offsets``, ``graphs``, ``alpha_M``, ``bounds``; the single-valued
-``scenario``, ``num_slots``, ``offsets``, ``graph`` and ``bound`` answer when all episodes hold one scenario
-(``num_slots``: one horizon) and raise otherwise. :func:`group_by_team` splits a family's draws by N, one
+scenario that differs from the batch in a shared field is refused with a ScenarioError naming the field and both
+values. An episode's arithmetic depends only on its own scenario and seed, so a mixed batch equals its episodes run
+one at a time, bit for bit, and a batch of one scenario is what it was before missions could differ. Per-episode
+views: ``scenarios``, ``episode_num_slots``, ``episode_offsets``, ``graphs``, ``alpha_M``, ``bounds``; the
+single-valued ``scenario``, ``num_slots``, ``offsets``, ``graph`` and ``bound`` answer when all episodes hold one
+scenario (``num_slots``: one horizon) and raise otherwise. :func:`group_by_team` splits a family's draws by N, one
 batch per team size.
 
 Random draws: episode b has its own seed (``seed + b`` when one int is given, as Gymnasium's vector envs do).
