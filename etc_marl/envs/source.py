@@ -182,7 +182,8 @@ def conditioned_on_team_size(fam: Family, N: int) -> Family:
 
 def drawn_shared_field(fam: Family) -> tuple[str, Any] | None:
     """(path, distribution) of the first field ``fam`` draws that the episodes of one BatchSimulator batch must
-    share (``SHARED_FIELDS`` of :mod:`etc_marl.core.simulator` and the perturbation's law, D32), or None.
+    share (``SHARED_FIELDS`` of :mod:`etc_marl.core.simulator`, the reference's mode and the perturbation's
+    frame, D32, D36), or None.
 
     The team size N is not looked at here (:func:`team_size_field`); T, starts, offsets, K, the true θ, D_max,
     the mismatch level, the perturbation's process, parameters and levels, and a manoeuvre's kind and
