@@ -10,7 +10,8 @@ kernels hand the per-agent formulas episode b's rows as one episode's :class:`Ag
 the episodes share (gains, η, Δt, the model, …) is ``Params``.
 
 Shapes: B episodes, N agents, n coordinates, p parameters, S = 4n + 2p (:mod:`etc_marl.core.layout`),
-C slots of drawn perturbations, W = numba's maximum number of threads.
+C slots of drawn perturbations, W = numba's maximum number of threads, M = the graphs' CSR width (2 E_max:
+one row per directed edge, receiver i ← sender j).
 """
 
 from __future__ import annotations
@@ -27,6 +28,21 @@ class Episodes(NamedTuple):
     theta_msg: np.ndarray  # [B, N, p] float64, θ̄ carried by each agent's last message
     slots: np.ndarray  # [B] int64, each episode's clock in slots (advanced by one per slot)
     q1s0: np.ndarray  # [B, n] float64, q₁*(0) of the reference
+
+
+class Edges(NamedTuple):
+    """Per-directed-edge estimates (D39), read when ``Params.per_edge``: a lossy or delayed channel, under which
+    the neighbours of j no longer share one estimate of j (eq. (35) fails). Row e of episode b is CSR entry e
+    of its graph: the estimate receiver i (the CSR row holding e) keeps of sender j = nbr_idx[b, e], in the
+    estimate columns [q_hat, S) of the state layout (the own columns are unused). Without per-edge estimates
+    the arrays are placeholders of width 1, never read.
+    """
+
+    X: np.ndarray  # [B, M, S] float64, the estimates (columns [q_hat, S))
+    theta_msg: np.ndarray  # [B, M, p] float64, θ̄ of the last message delivered on edge e
+    arrive: np.ndarray  # [B, M] bool, edge e delivers a message in this slot (etc_marl.core.channel)
+    content: np.ndarray  # [B, M, 2n + p] float64, what it delivers: (q, q̇, θ̄) of the sender when it sent
+    rows: np.ndarray  # [M] int64, 0 … M − 1: the row of edge e's estimate (in place of nbr_idx, shared path)
 
 
 class Perturbations(NamedTuple):
@@ -77,6 +93,7 @@ class Params(NamedTuple):
     dt: float  # Δt, the length of a slot (D29)
     substeps: int  # RK4 steps per slot (D13)
     bound: float  # |state| beyond which an episode is ended as diverged (D21)
+    per_edge: bool  # one estimate per directed edge (Edges, D39) instead of one per agent (eq. (35))
 
 
 class Scratch(NamedTuple):
@@ -84,6 +101,7 @@ class Scratch(NamedTuple):
 
     stages: np.ndarray  # [W, 6, N, S] float64: x(t₀), the RK4 trial state and k₁…k₄
     Y: np.ndarray  # [W, n, p] float64, the regressor Y(q, q̇, x₁, x₂)
+    edge_stages: np.ndarray  # [W, 6, M, S] float64: the same stages of the per-edge estimates (width 1 unused)
 
 
 class Outputs(NamedTuple):

@@ -38,6 +38,16 @@ function of (seed, i, k) — and of the process's state, carried from slot to sl
 first 2 s of a 2 s and of a 6 s episode with the same seed are the same. They are drawn outside the compiled
 kernel in chunks of slots, one ``fill`` call for all the episodes that need a refill. The draws of an episode
 depend only on its seed, so a batch equals B single episodes bit for bit.
+
+Channels (D38, D39): each episode's scenario has a ``channel``. Under the paper's A6 (``perfect``, no delay: the
+default) every neighbour of agent j holds the same estimate of j (eq. (35)) and the batch keeps one per agent,
+the fast path. As soon as one episode's channel loses or delays messages the batch keeps one estimate per
+directed edge instead (``edge_estimates``; ``q_hat`` is then each agent's self-estimate q̂_i^i, which drives its
+trigger, D40) and :mod:`etc_marl.core.channel` routes every slot's messages, from counter-based draws of the
+episode's seed, before the kernel integrates the slot; eq. (35) then no longer holds. ``per_edge=True`` runs
+the per-edge estimates over a perfect channel too, which gives the shared path's numbers bit for bit.
+``lost`` and ``received`` [B, M] say what each directed edge lost or received in the last slot, ``acked``
+[B, N] what each sender learns of its last message (D41).
 """
 
 from __future__ import annotations
@@ -50,11 +60,12 @@ from pathlib import Path
 
 import numpy as np
 
+from etc_marl.core import channel as ch
 from etc_marl.core import disturbances, layout
 from etc_marl.core import kernels as kn
 from etc_marl.core.estimators import ESTIMATOR_ID
 from etc_marl.core.formation import Graph, Graphs
-from etc_marl.core.kernel_args import Episodes, Missions, Outputs, Params, Perturbations
+from etc_marl.core.kernel_args import Edges, Episodes, Missions, Outputs, Params, Perturbations
 from etc_marl.core.reference import agent_targets, reference_batch, reference_rows
 from etc_marl.core.triggering import Bound, convergence_bound, theta_bounds, trigger_condition
 from etc_marl.models import MODEL_ID, MODELS, surface_ship
@@ -102,6 +113,8 @@ def check_same_system(batch: Scenario, other: Scenario, where: str = "scenario")
                     raise ScenarioError(f"{where}.{name}.{f.name}", b, f"{a!r} as the batch's (D32: {_SHARED_NOTE})")
             continue  # the perturbations differ in dmax only
         raise ScenarioError(f"{where}.{name}", theirs, f"{mine!r} as the batch's (D32: {_SHARED_NOTE})")
+    if batch.channel.ack != other.channel.ack:  # the observation's layout (D41); the rest of a channel may differ
+        raise ScenarioError(f"{where}.channel.ack", other.channel.ack, f"{batch.channel.ack!r} as the batch's (D41)")
 
 
 _SHARED_NOTE = (
@@ -140,6 +153,8 @@ class BatchSimulator:
         num_episodes: B (default: 1, or the sequence's length).
         parallel: use the threaded kernel (default: when B ≥ 8).
         bound: |state| beyond which an episode is ended as diverged.
+        per_edge: keep one estimate per directed edge even when every channel is perfect (the shared path's
+            numbers, bit for bit, at the per-edge cost); default: when a channel loses or delays (D39).
     """
 
     def __init__(
@@ -149,6 +164,7 @@ class BatchSimulator:
         *,
         parallel: bool | None = None,
         bound: float = DEFAULT_BOUND,
+        per_edge: bool | None = None,
     ):
         if isinstance(scenario, Sequence) and not isinstance(scenario, str):
             missions = [resolve_scenario(s) for s in scenario]
@@ -207,6 +223,7 @@ class BatchSimulator:
             dt=float(sc.dt),
             substeps=int(sc.substeps),
             bound=float(bound),
+            per_edge=False,  # switched on by _fit_channel when a channel needs it
         )
         self.parallel = B >= _PARALLEL_MIN_B if parallel is None else bool(parallel)
         self._kernel = kn.slot_parallel if self.parallel else kn.slot_serial
@@ -252,6 +269,23 @@ class BatchSimulator:
         self.delivered = np.zeros((B, N), dtype=np.bool_)  # the messages actually sent in the last slot
         self._zero_dbuf = np.zeros((B, 1, N, n))
         self._d_pos_zero = np.zeros(B, dtype=np.int64)
+        # channels (D38, D39): each episode's law; the per-edge estimates and the channel's queues, placeholders of
+        # width 1 until a channel needs them (_fit_channel)
+        self._force_per_edge = bool(per_edge)
+        self.ack = bool(sc.channel.ack)  # shared by the batch (check_same_system): the observation's layout
+        self._msg_width = layout.q_hat(n, p)
+        S = layout.state_size(n, p)
+        self._ch_kind = np.zeros(B, dtype=np.int64)
+        self._ch_loss = np.zeros((B, 4))
+        self._ch_delay = np.zeros(B, dtype=np.int64)
+        self._ch_cdf = np.ones((B, 1))
+        self._XE = np.zeros((B, 1, S))
+        self._thm_e = np.zeros((B, 1, p))
+        self._arrive = np.zeros((B, 1), dtype=np.bool_)
+        self._content = np.zeros((B, 1, self._msg_width))
+        for name, arr in zip(ch.ChannelState._fields, ch.empty_state(B, N, 1, 1, self._msg_width), strict=True):
+            setattr(self, "_ch_" + name, arr)
+        self._edge_rows = np.zeros(1, dtype=np.int64)
         # The kernels' arguments (etc_marl.core.kernel_args), built once as plain tuples (the kernels module
         # docstring says why). They hold the arrays above, which every slot updates in place: never rebind them.
         self._k_episodes = tuple(Episodes(X=self.X, theta_msg=self.theta_msg, slots=self.slots, q1s0=self.q1s0))
@@ -280,6 +314,7 @@ class BatchSimulator:
         # drawn perturbations, or every episode reading row 0 of zeros with its cursor held at 0
         self._k_drawn = tuple(Perturbations(d=self._d, pos=self._d_pos, stride=1))
         self._k_unperturbed = tuple(Perturbations(d=self._zero_dbuf, pos=self._d_pos_zero, stride=0))
+        self._k_channel_tuples()
         listed = len(missions) > 1 or not isinstance(scenario, Scenario | str | Path)
         self._install(self._arange, missions if listed else missions * B, "scenario", listed)
 
@@ -312,6 +347,117 @@ class BatchSimulator:
         for j, b in enumerate(idx.tolist()):
             self._scenarios[b] = missions[j]
         self._uniform = _UNKNOWN  # found out when asked (_one): an autoreset need not compare B scenarios
+        law = ch.law_rows([sc.channel for sc in distinct])
+        if law.delay_cdf.shape[1] > self._ch_cdf.shape[1]:
+            self._ch_cdf = _grown(self._ch_cdf, (self.B, law.delay_cdf.shape[1]), 1.0)
+        self._ch_kind[idx] = law.kind[inv]
+        self._ch_loss[idx] = law.loss[inv]
+        self._ch_delay[idx] = law.delay[inv]
+        self._ch_cdf[idx] = 1.0
+        self._ch_cdf[idx, : law.delay_cdf.shape[1]] = law.delay_cdf[inv]
+        self._fit_channel()
+
+    # -- channels (D38, D39) ---------------------------------------------------------------------------
+    @property
+    def per_edge(self) -> bool:
+        """Whether the batch keeps one estimate per directed edge (D39) rather than one per agent (eq. (35))."""
+        return self._per_edge
+
+    @property
+    def _per_edge(self) -> bool:
+        return bool(self._params.per_edge)
+
+    def _fit_channel(self, at_least: BatchSimulator | None = None) -> None:
+        """Size the per-edge estimates and the channel's queues for the episodes' channels and graphs (and for
+        ``at_least``'s, before copying its episodes), switching the per-edge estimates on when one needs them.
+
+        They are only ever widened (a running episode keeps its rows) and never switched off. Switched on mid-run,
+        each edge takes the shared estimate of its sender, which is what it would hold over a perfect channel."""
+        need = self._per_edge or self._force_per_edge or any(not sc.channel.ideal for sc in self._scenarios)
+        if at_least is not None:
+            need = need or at_least._per_edge
+        if not need:
+            return
+        B, N = self.B, self.N
+        M = self.graphs.nbr_idx.shape[1]
+        H = max(1 + sc.channel.delay + sc.channel.max_extra_delay for sc in self._scenarios)
+        H = max(H, self._ch_pending.shape[2])
+        if at_least is not None:
+            M = max(M, at_least._XE.shape[1])
+            H = max(H, at_least._ch_pending.shape[2])
+        switch_on = not self._per_edge
+        if switch_on or M > self._XE.shape[1] or H > self._ch_pending.shape[2]:
+            S, p, w = self.X.shape[2], self.p, self._msg_width
+            self._XE = _grown(self._XE, (B, M, S), 0.0)
+            self._thm_e = _grown(self._thm_e, (B, M, p), 0.0)
+            self._arrive = _grown(self._arrive, (B, M), False)
+            self._content = _grown(self._content, (B, M, w), 0.0)
+            self._ch_bad = _grown(self._ch_bad, (B, M), False)
+            self._ch_history = _grown(self._ch_history, (B, N, H, w), 0.0)
+            self._ch_pending = _grown(self._ch_pending, (B, M, H), ch.NONE)
+            self._ch_last_arrival = _grown(self._ch_last_arrival, (B, M), ch.NONE)
+            self._ch_holds_latest = _grown(self._ch_holds_latest, (B, M), False)
+            self._ch_lost = _grown(self._ch_lost, (B, M), False)
+            self._edge_rows = np.arange(M, dtype=np.int64)
+            self._scratch = kn.empty_scratch(N, self.n, p, M)
+        if switch_on:
+            self._share_to_edges(np.flatnonzero(self._started))
+            self._params = self._params._replace(per_edge=True)
+        self._k_channel_tuples()
+
+    def _share_to_edges(self, idx: np.ndarray) -> None:
+        """Episodes idx take per-edge estimates equal to the shared ones (each edge: its sender's estimate), as a
+        perfect channel would have left them; their queues empty, every neighbour holding the latest message."""
+        for b in idx.tolist():
+            M = int(self.graphs.nbr_ptr[b, -1])
+            senders = self.graphs.nbr_idx[b, :M]
+            self._XE[b, :M] = self.X[b, senders]
+            self._thm_e[b, :M] = self.theta_msg[b, senders]
+            self._ch_latest[b] = self.last_broadcast[b]
+            self._ch_holds_latest[b] = True
+
+    def _k_channel_tuples(self) -> None:
+        """The kernel's and the router's argument tuples of the channel's arrays (rebuilt when they are)."""
+        self._k_edges = tuple(
+            Edges(X=self._XE, theta_msg=self._thm_e, arrive=self._arrive, content=self._content, rows=self._edge_rows)
+        )
+        self._k_law = tuple(ch.ChannelLaw(self._ch_kind, self._ch_loss, self._ch_delay, self._ch_cdf))
+        self._k_chstate = tuple(getattr(self, "_ch_" + name) for name in ch.ChannelState._fields)
+        self._k_params = tuple(self._params)
+        self._k_scratch = tuple(self._scratch)
+
+    @property
+    def edge_estimates(self) -> np.ndarray:
+        """The per-edge estimates [B, M, 2n + p] (q̂_j^i, q̂̇_j^i, θ̂_j^i) of receiver i (CSR row) of sender j =
+        ``graphs.nbr_idx[b, e]`` (D39); only with ``per_edge`` (a RuntimeError otherwise)."""
+        if not self._per_edge:
+            raise RuntimeError("the batch shares one estimate per agent (a perfect channel): read sim.q_hat")
+        return self._XE[:, :, self._cols.estimate]
+
+    @property
+    def received(self) -> np.ndarray:
+        """[B, M] bool: directed edge e (receiver i ← sender nbr_idx[b, e]) delivered a message in the last slot
+        (all False on the shared path: read ``delivered``, every message reaches every neighbour)."""
+        return self._arrive
+
+    @property
+    def lost(self) -> np.ndarray:
+        """[B, M] bool: directed edge e lost the message its sender sent in the last slot."""
+        return self._ch_lost
+
+    def lost_deliveries(self) -> np.ndarray:
+        """[B, N] int: how many of its neighbours lost each agent's message of the last slot."""
+        out = np.zeros((self.B, self.N), dtype=np.int64)
+        if self._per_edge:
+            b, e = np.nonzero(self._ch_lost)
+            np.add.at(out, (b, self.graphs.nbr_idx[b, e]), 1)
+        return out
+
+    @property
+    def acked(self) -> np.ndarray:
+        """[B, N]: the fraction of each agent's neighbours that hold its latest message, as it learns at its next
+        decision (D41; 1 on the shared path, where every message is delivered at once)."""
+        return self._ch_acked
 
     def _missions_arg(self, scenarios: object, idx: np.ndarray, episodes: object) -> tuple[list[Scenario], bool]:
         """reset's ``scenarios`` as one Scenario per reset episode, and whether they were listed one each."""
@@ -530,6 +676,14 @@ class BatchSimulator:
         self.slots[idx] = 0
         self._d_pos[idx] = _CHUNK
         self._d_start[idx] = 0
+        if self._per_edge:  # empty queues (slot 0 delivers every message and fills the per-edge estimates)
+            self._ch_bad[idx] = False
+            self._ch_pending[idx] = ch.NONE
+            self._ch_last_arrival[idx] = ch.NONE
+            self._ch_latest[idx] = ch.NONE
+            self._ch_holds_latest[idx] = False
+            self._ch_lost[idx] = False
+            self._ch_acked[idx] = 1.0
         self._started[idx] = True
         self._all_started = bool(self._started.all())
         self._perturbed = bool(self.dmax.any())
@@ -624,6 +778,21 @@ class BatchSimulator:
             perturbations = self._k_drawn
         else:
             perturbations = self._k_unperturbed
+        if self._per_edge:  # this slot's deliveries, drawn before the kernel integrates it (D38)
+            ch.route(
+                self._d_keys,
+                self.slots,
+                active,
+                bc,
+                self.X,
+                self._msg_width,
+                self.graphs.nbr_ptr,
+                self.graphs.nbr_idx,
+                self._k_law,
+                self._k_chstate,
+                self._arrive,
+                self._content,
+            )
         self._kernel(
             self._k_episodes,
             bc,
@@ -634,6 +803,7 @@ class BatchSimulator:
             self._k_params,
             self._k_scratch,
             self._k_outputs,
+            self._k_edges,
         )
         return StepResult(
             float(self.slots.max() * self.dt), self.P, self.eps0, self.delivered.sum(axis=1), self.diverged
@@ -648,9 +818,14 @@ class BatchSimulator:
         "P", "eps0", "gbar", "sbar", "sides", "_ctc",
         "_q0", "_qd0", "_offsets", "_theta_true", "_num_slots", "_mismatch", "_scenario_dmax", "dmax",
         "_d", "_d_pos", "_d_keys", "_d_start", "_d_state", "_started",
+        "_ch_kind", "_ch_loss", "_ch_delay", "_ch_cdf", "_XE", "_thm_e", "_arrive", "_content",
+        "_ch_bad", "_ch_history", "_ch_pending", "_ch_last_arrival", "_ch_latest", "_ch_holds_latest", "_ch_lost",
+        "_ch_acked",
     )  # fmt: skip
     #: [B, …] arrays that are not an episode's state: constants and scratch.
-    _NOT_EPISODE_STATE = ("_arange", "_zero_dbuf", "_d_pos_zero")
+    _NOT_EPISODE_STATE = ("_arange", "_zero_dbuf", "_d_pos_zero", "_edge_rows")
+    #: The channel's arrays, sized by the batch's graphs and delays: copied into their leading block.
+    _CHANNEL_FILL = {"_ch_cdf": 1.0, "_ch_pending": -1, "_ch_last_arrival": -1}
 
     def copy_episodes(
         self, dst: Sequence[int] | np.ndarray, source: BatchSimulator, src: Sequence[int] | np.ndarray
@@ -671,12 +846,25 @@ class BatchSimulator:
             check_same_system(self._system, source._system, "source")
         if not source._started[src].all():
             raise RuntimeError("src: an episode to copy was never reset")
-        for name in self._EPISODE_ARRAYS:
-            getattr(self, name)[dst] = getattr(source, name)[src]
         graphs = self.graphs.put(dst, Graphs(*(a[src] for a in source.graphs)))
         if graphs is not self.graphs:
             self.graphs = graphs
             self._k_graphs = tuple(graphs)
+        self._fit_channel(at_least=source)
+        if source._ch_cdf.shape[1] > self._ch_cdf.shape[1]:
+            self._ch_cdf = _grown(self._ch_cdf, (self.B, source._ch_cdf.shape[1]), 1.0)
+            self._k_channel_tuples()
+        for name in self._EPISODE_ARRAYS:
+            mine, theirs = getattr(self, name), getattr(source, name)
+            if mine.shape[1:] == theirs.shape[1:]:
+                mine[dst] = theirs[src]
+                continue
+            block = tuple(slice(0, k) for k in theirs.shape[1:])  # a narrower batch's channel array (_fit_channel)
+            for d, s_ in zip(dst.tolist(), src.tolist(), strict=True):
+                mine[d] = self._CHANNEL_FILL.get(name, 0)
+                mine[d][block] = theirs[s_]
+        if self._per_edge and not source._per_edge:
+            self._share_to_edges(dst)
         for d, s in zip(dst.tolist(), src.tolist(), strict=True):
             self._scenarios[d] = source._scenarios[s]
             self.seeds[d] = source.seeds[s]
@@ -706,5 +894,15 @@ class BatchSimulator:
             self._k_params,
             self._k_scratch,
             self._k_outputs,
+            self._k_edges,
         )
         self._ctc[:] = trigger_condition(self.sides) & ~self.diverged[:, None]
+
+
+def _grown(a: np.ndarray, shape: tuple[int, ...], fill: object) -> np.ndarray:
+    """``a`` in the leading block of a new array of ``shape`` (each axis at least a's), the rest ``fill``."""
+    if a.shape == shape:
+        return a
+    out = np.full(shape, fill, dtype=a.dtype)
+    out[tuple(slice(0, k) for k in a.shape)] = a
+    return out

@@ -6,6 +6,7 @@ from etc_marl.scenario.presets import PRESETS, preset
 from etc_marl.scenario.schema import (
     MODEL_BOUNDS,
     MODEL_DIMS,
+    Channel,
     Gains,
     Perturbation,
     Reference,
@@ -18,6 +19,7 @@ __all__ = [
     "MODEL_BOUNDS",
     "MODEL_DIMS",
     "PRESETS",
+    "Channel",
     "Gains",
     "Perturbation",
     "Reference",

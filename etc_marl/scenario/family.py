@@ -19,6 +19,7 @@ may be given as a distribution instead of a value, and two family-only fields ge
                                                         connected; ``weight`` (and ``chord_weight``) set k_ij
 ``initial_positions = { box = [[-6, 6], [-6, 6]] }``    starts uniform in a box (one [lo, hi] per coordinate)
 ``initial_positions = { around = { spread = 1 } }``     the formation, each agent displaced by up to ``spread``
+``channel.p_loss = { uniform = [0, 0.3] }``            a channel's parameters like any other field (D38)
 ``reference = { choice = [{ kind = "legs",``            one of the options; an option may itself be a
 ``    speed = { uniform = [2, 5] } }, ...] }``          distribution or a table holding some (drawn in turn)
 =====================================================  ===========================================================
@@ -300,7 +301,7 @@ def _walk_check(tree: Any, path: str) -> None:
 def _known_table(path: str) -> bool:
     """Tables that hold fields rather than being one distribution."""
     head = path.split(".")[0].split("[")[0]  # "reference[1]": an option of a choice of reference tables
-    return head in ("gains", "trigger", "perturbation", "reference", "formation", "graph") and (
+    return head in ("gains", "trigger", "perturbation", "channel", "reference", "formation", "graph") and (
         path.count(".") == 0 or (head == "formation" and path.count(".") == 1)
     )
 

@@ -20,6 +20,9 @@ A scenario file maps one to one onto these dataclasses::
     [perturbation] dmax [0], frame ["earth" | "body"], process ["iid" | "gusts" | "ou"] (D30),
               calm [2.0 s], gust [0.5 s], calm_level [0.1] (gusts), tau [2.0 s], sigma [0.5] (ou),
               levels [absent: 1 for every agent]
+    [channel] kind ["perfect" | "bernoulli" | "gilbert_elliott"] (D38), p_loss [0] (bernoulli),
+              p_gb [0.05], p_bg [0.5], loss_good [0], loss_bad [1] (gilbert_elliott), delay [0 slots],
+              delay_probs [absent: the delay is fixed], ack [false]   (absent: perfect, the paper's A6)
     [reference] kind = "paper" | "lissajous" | "legs", mode = "velocity" | "position"   (absent: formation only)
               lissajous (D31): amplitude_x [10], amplitude_y [5], omega_x [0.4], omega_y [0.8], phase [0]
               legs (D31): speed [4], leg_duration [2], turn_angle [π/2], turn_duration [1], heading [0]
@@ -67,6 +70,15 @@ perturbation.tau                          the OU time constant, a number in (0, 
 perturbation.sigma                        a number in [0, 10]: the OU standard deviation per component, as a
                                           fraction of D_max/√3 (clipped to ±D_max/√3, so ‖d_i‖ ≤ D_max)
 perturbation.levels                       absent, or N numbers in [0, 1]: agent i's D_max is levels[i]·D_max
+channel.kind                              "perfect" (no loss, A6), "bernoulli" or "gilbert_elliott" (D38)
+channel.p_loss                            a number in [0, 1]: each delivery lost independently (bernoulli)
+channel.p_gb, channel.p_bg                numbers in [0, 1]: per-slot probabilities good → bad, bad → good of a
+                                          directed link's two-state chain (gilbert_elliott)
+channel.loss_good, channel.loss_bad       numbers in [0, 1]: the loss probability in each state
+channel.delay                             an integer from 0 to 64 slots (fixed, or the least delay)
+channel.delay_probs                       absent, or 1 to 16 numbers in [0, 1] summing to 1: a message's delay
+                                          is delay + k with probability delay_probs[k] (delivered in order)
+channel.ack                               true or false: senders learn one slot later who received (D41)
 reference.kind, reference.mode            the strings listed above; a manoeuvre's fields only with its kind
 reference.amplitude_x, amplitude_y        numbers in [1e-6, 1000] m
 reference.omega_x, omega_y                numbers in [1e-6, 10] rad/s
@@ -106,6 +118,7 @@ __all__ = [
     "MODEL_BOUNDS",
     "MODEL_DIMS",
     "Gains",
+    "Channel",
     "Perturbation",
     "Reference",
     "Scenario",
@@ -157,6 +170,9 @@ _REFERENCE_RANGES = {
 #: A Lissajous reference for the ship keeps its speed above this fraction of its peak (Reference.check_horizon).
 LISSAJOUS_MIN_SPEED = 0.05
 PERTURBATION_PROCESSES = ("iid", "gusts", "ou")
+#: channel.kind values (etc_marl.core.channel), the largest fixed delay and the longest delay distribution.
+CHANNEL_KINDS = ("perfect", "bernoulli", "gilbert_elliott")
+MAX_DELAY, MAX_DELAY_PROBS = 64, 16
 MAX_SIGMA = 10.0
 #: The ranges as one mapping, for documentation and tests.
 LIMITS = {
@@ -462,6 +478,84 @@ class Perturbation:
 
 
 @dataclass(frozen=True)
+class Channel:
+    """The radio between agents (D38). ``kind``: "perfect" (every message delivered at once: the paper's A6,
+    the default), "bernoulli" (each delivery on each directed link (sender j → receiver i) lost independently
+    with probability ``p_loss``) or "gilbert_elliott" (each directed link a two-state Markov chain, good → bad
+    with probability ``p_gb`` per slot and bad → good with ``p_bg``, a delivery lost with probability
+    ``loss_good`` or ``loss_bad`` in the state of its slot: bursty loss). ``delay``: the slots a message takes
+    (fixed), or the least delay when ``delay_probs`` gives a message's extra delay k with probability
+    ``delay_probs[k]``; messages on a link are delivered in the order they were sent. ``ack``: the sender
+    learns one slot later which neighbours received its last message (an observation field, D41).
+
+    A perfect channel with no delay keeps one estimate of agent j shared by all its neighbours (eq. (35));
+    anything else keeps one estimate per directed edge (D39).
+    """
+
+    kind: str = "perfect"
+    p_loss: float = 0.0
+    p_gb: float = 0.05
+    p_bg: float = 0.5
+    loss_good: float = 0.0
+    loss_bad: float = 1.0
+    delay: int = 0
+    delay_probs: tuple | None = None
+    ack: bool = False
+
+    def __post_init__(self) -> None:
+        _choice("channel.kind", self.kind, CHANNEL_KINDS)
+        for key in ("p_loss", "p_gb", "p_bg", "loss_good", "loss_bad"):
+            _set(self, key, _number(f"channel.{key}", getattr(self, key), 0.0, 1.0, note=" (a probability)"))
+        if self.kind != "bernoulli" and self.p_loss != 0.0:
+            raise ScenarioError("channel.p_loss", self.p_loss, f"0 unless kind = 'bernoulli' (kind is {self.kind!r})")
+        _set(self, "delay", _integer("channel.delay", self.delay, 0, MAX_DELAY))
+        _set(self, "ack", _flag("channel.ack", self.ack))
+        if self.delay_probs is not None:
+            probs = self.delay_probs.tolist() if isinstance(self.delay_probs, np.ndarray) else self.delay_probs
+            expected = f"a list of 1 to {MAX_DELAY_PROBS} probabilities summing to 1 (of delay + 0, + 1, ...)"
+            if not isinstance(probs, list | tuple) or not 1 <= len(probs) <= MAX_DELAY_PROBS:
+                raise ScenarioError("channel.delay_probs", self.delay_probs, expected)
+            probs = tuple(_number(f"channel.delay_probs[{k}]", x, 0.0, 1.0) for k, x in enumerate(probs))
+            if abs(math.fsum(probs) - 1.0) > 1e-9:
+                raise ScenarioError("channel.delay_probs", list(probs), f"{expected}; they sum to {math.fsum(probs):g}")
+            if self.delay + len(probs) - 1 > MAX_DELAY:
+                raise ScenarioError(
+                    "channel.delay_probs", list(probs), f"delay + {len(probs) - 1} <= {MAX_DELAY} slots"
+                )
+            _set(self, "delay_probs", probs)
+
+    @property
+    def ideal(self) -> bool:
+        """No loss and no delay: the paper's A6, under which one shared estimate per agent is exact (eq. (35))."""
+        return self.kind == "perfect" and self.delay == 0 and self.max_extra_delay == 0
+
+    @property
+    def max_extra_delay(self) -> int:
+        """The largest k a message's delay can exceed ``delay`` by (0 for a fixed delay)."""
+        return 0 if self.delay_probs is None else len(self.delay_probs) - 1
+
+    def loss_rate(self) -> float:
+        """The long-run fraction of deliveries lost: p_loss, or the Gilbert–Elliott chain's stationary mix
+        (π_bad = p_gb / (p_gb + p_bg); the good state when the chain never moves)."""
+        if self.kind == "perfect":
+            return 0.0
+        if self.kind == "bernoulli":
+            return self.p_loss
+        s = self.p_gb + self.p_bg
+        pi_bad = 0.0 if s == 0.0 else self.p_gb / s
+        return (1.0 - pi_bad) * self.loss_good + pi_bad * self.loss_bad
+
+    def to_dict(self) -> dict:
+        """The fields that differ from their defaults (``kind`` always)."""
+        out: dict[str, Any] = {"kind": self.kind}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.name != "kind" and value != f.default:
+                out[f.name] = list(value) if isinstance(value, tuple) else value
+        return out
+
+
+@dataclass(frozen=True)
 class Reference:
     """The reference q₁*(t) (``etc_marl.core.reference``): the paper's circle, or a manoeuvre (D31).
 
@@ -567,6 +661,7 @@ class Scenario:
     substeps: int = 4
     initial_velocities: tuple | None = None
     perturbation: Perturbation = field(default_factory=Perturbation)
+    channel: Channel = field(default_factory=Channel)
     mismatch: float | None = None
     reference: Reference | None = None
     allow_outside_theorem: bool = False
@@ -592,7 +687,7 @@ class Scenario:
         allow = _flag("allow_outside_theorem", self.allow_outside_theorem)
         _set(self, "allow_outside_theorem", allow)
         _set(self, "gains", self._resolve_gains(allow))
-        for key, cls in (("trigger", Trigger), ("perturbation", Perturbation)):
+        for key, cls in (("trigger", Trigger), ("perturbation", Perturbation), ("channel", Channel)):
             if not isinstance(getattr(self, key), cls):
                 raise ScenarioError(key, getattr(self, key), f"a {cls.__name__} (Scenario.from_dict reads a table)")
         if self.perturbation.frame == "body" and model != "SS":
@@ -714,9 +809,9 @@ class Scenario:
         out: dict[str, Any] = {}
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            if value is None:
-                continue
-            if isinstance(value, Perturbation):
+            if value is None or (isinstance(value, Channel) and value == Channel()):
+                continue  # the perfect channel left out: the shipped sidecars predate channels
+            if isinstance(value, Perturbation | Channel):
                 value = value.to_dict()  # defaults left out, as gains.projection below
             elif dataclasses.is_dataclass(value):
                 value = {k: v for k, v in dataclasses.asdict(value).items() if v is not None}
@@ -753,7 +848,7 @@ class Scenario:
 # Parsing the file structure
 # ---------------------------------------------------------------------------------------------------
 _REQUIRED = ("model", "estimator", "T", "initial_positions", "offsets", "K", "gains", "trigger")
-_SUB = {"gains": Gains, "trigger": Trigger, "perturbation": Perturbation, "reference": Reference}
+_SUB = {"gains": Gains, "trigger": Trigger, "perturbation": Perturbation, "channel": Channel, "reference": Reference}
 _SUB_REQUIRED = {"gains": ("kp", "kg"), "trigger": ("eta",)}
 
 
