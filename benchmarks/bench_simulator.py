@@ -9,6 +9,11 @@ Mixed missions (D32): B = 4096 episodes of 4096 different draws of ``di-formatio
 single-scenario batches of the same system: the preset and a few of the same draws, each alone in a batch of
 4096. Only the slots of running episodes count (a mixed batch's 2 s episodes stop while its 6 s ones go on).
 
+Channels (D38, D39): at N = 6, the per-edge estimates over a perfect channel (``per_edge=True``: the shared
+path's numbers at the per-edge cost), 10 % Bernoulli loss and a 2-slot delay, against the shared path, each
+configuration in turn, twice (``--only channel``). Target (issue 13): per-edge at most 2× the per-agent cost
+per agent-slot.
+
 Targets (issue 2): DI, accurate estimator, B = 4096: ≥ 5 M agent-slots/s; B = 1: ≥ 20 000 episode-slots/s.
 Scenario families: a mixed batch costs at most 10 % more per agent-slot than a single-scenario batch.
 """
@@ -29,11 +34,11 @@ from etc_marl.scenario.families import family
 from etc_marl.scenario.family import Family
 
 
-def measure(scenario, B: int | None, min_seconds: float) -> dict:
+def measure(scenario, B: int | None, min_seconds: float, per_edge: bool | None = None) -> dict:
     """Run whole batches (reset, then Theorem 1's trigger to every episode's end) for at least min_seconds.
 
     ``scenario``: one scenario (B episodes of it) or a list of scenarios (one episode each, B None)."""
-    sim = BatchSimulator(scenario, B)
+    sim = BatchSimulator(scenario, B, per_edge=per_edge)
     sim.reset(seed=0)
     sim.step(sim.trigger())  # compile / warm up
     episode_slots = 0  # slots of running episodes only
@@ -106,15 +111,49 @@ def family_rows(min_s: float, repeats: int, B: int = 4096, alone: int = 4) -> li
     return rows
 
 
+def channel_rows(min_s: float, repeats: int) -> list[dict]:
+    """Shared estimates against per-edge ones (perfect, 10 % loss, 2-slot delay) at N = 6, B = 1 and 4096, DI and
+    SS with the accurate estimator and DI with the constant one, measured in turn ``repeats`` times."""
+    rows = []
+    for name, est in (("di-formation", "accurate"), ("di-formation", "constant"), ("ss-formation", "accurate")):
+        base = preset(name).replace(estimator=est)
+        runs = [
+            ("shared (perfect)", base, None),
+            ("per-edge (perfect)", base, True),
+            ("per-edge (10 % loss)", base.replace(channel={"kind": "bernoulli", "p_loss": 0.1}), None),
+            ("per-edge (2-slot delay)", base.replace(channel={"delay": 2}), None),
+        ]
+        for B in (1, 4096):
+            got: dict[str, list[dict]] = {label: [] for label, _, _ in runs}
+            for _ in range(repeats):
+                for label, sc, pe in runs:
+                    got[label].append(measure(sc, B, min_s, per_edge=pe))
+            ref = float(np.mean([r["cpu_us_per_agent_slot"] for r in got["shared (perfect)"]]))
+            for label, rs in got.items():
+                cpu = float(np.mean([r["cpu_us_per_agent_slot"] for r in rs]))
+                rows.append(
+                    dict(
+                        rs[0],
+                        label=label,
+                        model=base.model,
+                        estimator=est,
+                        agent_slots_per_s=float(np.mean([r["agent_slots_per_s"] for r in rs])),
+                        cpu_us_per_agent_slot=cpu,
+                        cpu_ratio_vs_shared=cpu / ref,
+                    )
+                )
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter runs")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
-    ap.add_argument("--only", choices=("presets", "family"), help="run one of the two parts")
+    ap.add_argument("--only", choices=("presets", "family", "channel"), help="run one of the parts")
     args = ap.parse_args()
     min_s = 0.5 if args.quick else 3.0
     rows = []
-    for name in ("di-formation", "ss-formation") if args.only != "family" else ():
+    for name in ("di-formation", "ss-formation") if args.only in (None, "presets") else ():
         for est in ("accurate", "constant"):
             sc = preset(name).replace(estimator=est)
             for B in (1, 1024, 4096):
@@ -127,7 +166,17 @@ def main() -> None:
                         f"agent-slots/s {r['agent_slots_per_s']:>12,.0f}",
                         flush=True,
                     )
-    if args.only != "presets":
+    if args.only in (None, "channel"):
+        chan = channel_rows(min_s, 1 if args.quick else 2)
+        for r in chan if not args.json else ():
+            print(
+                f"{r['model']} {r['estimator']:9s} B={r['B']:5d}  {r['label']:24s} agent-slots/s "
+                f"{r['agent_slots_per_s']:>12,.0f}   CPU µs/agent-slot {r['cpu_us_per_agent_slot']:.3f} "
+                f"({r['cpu_ratio_vs_shared']:.2f}× shared)",
+                flush=True,
+            )
+        rows += chan
+    if args.only in (None, "family"):
         fam = family_rows(min_s, 1 if args.quick else 2)
         for r in fam:
             r.update(model="DI", estimator="constant")

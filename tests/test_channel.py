@@ -269,3 +269,101 @@ def test_ack_is_shared_by_a_batch():
     with pytest.raises(ScenarioError) as err:
         BatchSimulator([sc, sc.replace(channel={"ack": True})])
     assert err.value.field == "scenario[1].channel.ack"
+
+
+def test_ack_observation_is_layout_2_and_layout_1_is_unchanged():
+    from etc_marl.core.observation import OBS_DIM, OBS_DIM_ACK, layout, local_observations
+    from etc_marl.envs.core import FormationBatch
+
+    sc = preset("di-formation")
+    assert layout()["version"] == 1 and "acked" not in layout()["fields"]
+    two = layout(ack=True)
+    assert two["version"] == 2 and two["dim"] == OBS_DIM_ACK == OBS_DIM + 1
+    assert {k: v for k, v in two["fields"].items() if k != "acked"} == layout()["fields"]
+    plain = FormationBatch(sc, 2)
+    acked = FormationBatch(sc.replace(channel={"kind": "bernoulli", "p_loss": 1.0, "ack": True}), 2)
+    assert plain.obs_dim == OBS_DIM and acked.obs_dim == OBS_DIM_ACK
+    o1 = plain.reset(seed=0)
+    o2 = acked.reset(seed=0)
+    assert o1.shape[-1] == OBS_DIM and o2.shape[-1] == OBS_DIM_ACK
+    np.testing.assert_array_equal(o2[..., OBS_DIM], np.float32(np.log1p(1.0)))  # t = 0: everyone received
+    obs, *_ = acked.step(np.ones((2, sc.N), dtype=bool))  # every message lost: nobody holds the latest
+    np.testing.assert_array_equal(obs[..., OBS_DIM], 0.0)
+    # over a perfect channel with acks, every message is acknowledged
+    sim = BatchSimulator(sc.replace(channel={"ack": True}), 1, per_edge=True)
+    sim.reset(seed=0)
+    sim.step(np.ones((1, sc.N), dtype=bool))
+    np.testing.assert_array_equal(local_observations(sim, "none")[..., OBS_DIM], 1.0)
+
+
+def _fake_policy(tmp_path, ack):
+    """A copy of a shipped learned policy, its input widened to layout 2 when ``ack``."""
+    import json
+
+    from etc_marl.baselines import shipped
+    from etc_marl.core.observation import layout
+
+    src = next(p for p in __import__("pathlib").Path(shipped.__file__).parent.glob("di-formation-eta*.npz"))
+    meta = json.loads(src.with_suffix(".json").read_text())
+    with np.load(src) as z:
+        arrays = dict(z)
+    if ack:
+        arrays["W0"] = np.concatenate([arrays["W0"], np.zeros((arrays["W0"].shape[0], 1))], axis=1)
+        meta["obs_layout"] = layout(ack=True)
+    dst = tmp_path / ("acked.npz" if ack else "plain.npz")
+    np.savez(dst, **arrays)
+    dst.with_suffix(".json").write_text(json.dumps(meta))
+    return dst
+
+
+def test_a_policy_trained_with_acks_is_refused_without_them(tmp_path):
+    from etc_marl.baselines.learned import LearnedPolicy
+    from etc_marl.core.observation import local_observations
+
+    sc = preset("di-formation")
+    with_acks = sc.replace(channel={"kind": "bernoulli", "p_loss": 0.2, "ack": True})
+    pol = LearnedPolicy(_fake_policy(tmp_path, ack=True))
+    with pytest.raises(ValueError, match="obs_layout"):
+        pol.reset(1, sc)
+    pol.reset(1, with_acks)
+    old = LearnedPolicy(_fake_policy(tmp_path, ack=False))  # a layout-1 policy reads the prefix of layout 2
+    old.reset(1, with_acks)
+    sim = BatchSimulator(with_acks, 1)
+    sim.reset(seed=0)
+    obs = local_observations(sim, old.meta["obs_normalization"])
+    np.testing.assert_array_equal(old(obs), pol(obs))  # the added input's weights are zero
+
+
+def test_the_renderer_marks_lost_deliveries():
+    from etc_marl.envs.render import FormationRenderer
+
+    sc = preset("di-formation")
+    sim = BatchSimulator(sc.replace(channel={"kind": "bernoulli", "p_loss": 0.5}), 1)
+    sim.reset(seed=0)
+    sim.step(np.ones((1, sc.N), dtype=bool))
+    assert sim.lost.any()
+    r = FormationRenderer(sim)
+    img = r.frame(0)
+    labels = [t.get_text() for t in r.ax.get_legend().get_texts()]
+    assert "lost delivery" in labels
+    orange = np.all(np.abs(img.astype(int) - np.array([255, 165, 0])) < 30, axis=-1)
+    assert orange.sum() > 50
+    assert sim.lost_deliveries().sum() == sim.lost.sum()
+
+
+def test_the_event_raster_marks_lost_deliveries():
+    from matplotlib.figure import Figure
+
+    from etc_marl.analysis.episodes import run_episodes
+    from etc_marl.analysis.plots import _draw_raster
+
+    sc = preset("di-formation").replace(T=0.5, channel={"kind": "bernoulli", "p_loss": 0.3})
+    roll = run_episodes("periodic:5", sc, 0)
+    assert roll.lost.shape == roll.broadcast.shape and roll.lost.sum() > 0
+    assert not (roll.lost.astype(bool) & ~roll.broadcast).any()  # only a sent message can be lost
+    ax = Figure().add_subplot(111)
+    _draw_raster(ax, roll, 0)
+    crosses = [ln for ln in ax.get_lines() if ln.get_marker() == "x"]
+    assert sum(ln.get_xdata().size for ln in crosses) == int((roll.lost[:, 0] > 0).sum())
+    plain = run_episodes("periodic:5", preset("di-formation").replace(T=0.5), 0)
+    assert plain.lost.sum() == 0

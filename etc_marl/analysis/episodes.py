@@ -45,6 +45,8 @@ class Episodes:
     episode_return: np.ndarray  # [B] the environment's team reward summed over the decisions
     xi: float  # Theorem 1's bound ξ (inf when c₃ = 0)
     xi_reason: str  # why ξ is infinite ("" when finite)
+    #: [S, B, N] int, how many neighbours lost slot k's message of each agent (a lossy channel, D38; zeros else)
+    lost: np.ndarray | None = None
 
     @property
     def B(self) -> int:
@@ -131,6 +133,7 @@ def run_episodes(
     P = np.empty((S, B))
     eps0 = np.empty((S, B))
     bc = np.zeros((S, B, sim.N), dtype=np.bool_)
+    lost = np.zeros((S, B, sim.N), dtype=np.int64)
     q = np.empty((S + 1 if keep_positions else 0, B, sim.N, sim.n))
     ret = np.zeros(B)
     pol.reset(B, sc, seed_list[0])
@@ -142,6 +145,7 @@ def run_episodes(
             obs, rew, _, _ = core.step(core.check_actions(pol(obs)))
             ret += rew[:, 0]  # the team reward: the same for every agent
         bc[k] = sim.delivered
+        lost[k] = sim.lost_deliveries()
         P[k] = sim.P
         eps0[k] = sim.eps0
         if keep_positions:
@@ -159,6 +163,7 @@ def run_episodes(
         ret,
         sim.bound.xi,
         sim.bound.reason,
+        lost,
     )
 
 

@@ -33,6 +33,7 @@ from matplotlib import colormaps
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from etc_marl.core.metrics import event_times
 from etc_marl.core.reference import agent_targets, reference_trajectory
 
 __all__ = [
@@ -166,6 +167,14 @@ def _draw_raster(ax, roll, b: int) -> None:
     for i in range(N):
         ts = np.asarray(ev[i])
         ax.plot(ts, np.full(ts.shape, i + 1), "o", ms=3, mfc="none", mec=colors[i], ls="none")
+    lost = getattr(roll, "lost", None)  # over a lossy channel (D38): the messages a neighbour lost, crossed
+    if lost is not None and lost[:, b].any():
+        lt = [np.asarray(ts) for ts in event_times(lost[:, b] > 0, sc.dt)]
+        first = next(i for i in range(N) if lt[i].size)
+        for i in range(N):
+            label = "lost by a neighbour" if i == first else None
+            ax.plot(lt[i], np.full(lt[i].shape, i + 1), "x", ms=4, color="orange", ls="none", label=label)
+        ax.legend(loc="upper right", fontsize=7)
     ax.set_yticks(range(1, N + 1))
     ax.set_ylim(0.5, N + 0.5)
     ax.set_xlim(-0.02 * sc.T, sc.T * 1.02)

@@ -61,11 +61,15 @@ class LearnedPolicy(BasePolicy):
             raise ValueError(f"policy sidecar {side}: missing field(s) {missing}, expected {list(SIDECAR_KEYS)}")
         if meta["format"] != FORMAT:
             raise ValueError(f"policy sidecar {side}: field 'format' is {meta['format']!r}, expected {FORMAT!r}")
-        if meta["obs_layout"] != layout():
+        # layout 1, or layout 2 = layout 1 + the channel's acknowledgements (D41)
+        if meta["obs_layout"] not in (layout(), layout(ack=True)):
             raise ValueError(
                 f"policy sidecar {side}: field 'obs_layout' is {meta['obs_layout']}, which does not "
-                f"match this version's observation layout {layout()}: retrain or export again"
+                f"match this version's observation layout {layout()} (or {layout(ack=True)} with channel "
+                "acknowledgements): retrain or export again"
             )
+        self.ack = meta["obs_layout"] == layout(ack=True)
+        self.obs_dim = int(meta["obs_layout"]["dim"])
         if meta["action_mode"] not in ("broadcast", "eta"):
             raise ValueError(
                 f"policy sidecar {side}: field 'action_mode' is {meta['action_mode']!r}, expected 'broadcast' or 'eta'"
@@ -89,10 +93,10 @@ class LearnedPolicy(BasePolicy):
                 self.layers.append((z[f"W{k}"].astype(np.float64), z[f"b{k}"].astype(np.float64)))
                 k += 1
             self.log_std = z["log_std"].astype(np.float64) if "log_std" in z else None
-        if not self.layers or self.layers[0][0].shape[1] != layout()["dim"]:
+        if not self.layers or self.layers[0][0].shape[1] != self.obs_dim:
             got = self.layers[0][0].shape[1] if self.layers else 0
             raise ValueError(
-                f"policy weights {path}: first layer takes {got} inputs, expected the observation's {layout()['dim']}"
+                f"policy weights {path}: first layer takes {got} inputs, expected the observation's {self.obs_dim}"
             )
         self._act = ACTIVATIONS[meta["activation"]]
         self.deterministic = deterministic
@@ -104,13 +108,20 @@ class LearnedPolicy(BasePolicy):
         return self.lam
 
     def reset(self, num_episodes: int, scenario: Scenario, seed: int | None = None) -> None:
+        if self.ack and not scenario.channel.ack:
+            raise ValueError(
+                f"policy {self.path}: its field 'obs_layout' is {layout(ack=True)}, which does not match the "
+                f"observation layout {layout()} of scenario {scenario.name!r} (no channel acknowledgements: "
+                "channel.ack = false): run it on a channel with ack = true, or retrain"
+            )
         super().reset(num_episodes, scenario, seed)
         if self._seed is None:
             self._rng = np.random.default_rng(None if seed is None else [seed, 0x1EA2])
 
     def head(self, obs: np.ndarray) -> np.ndarray:
-        """The action head's output: logits [..., 2] (broadcast) or the mean η [..., 1] (eta)."""
-        x = obs.astype(np.float64)
+        """The action head's output: logits [..., 2] (broadcast) or the mean η [..., 1] (eta). A layout-1
+        policy reads the layout-1 prefix of a layout-2 observation (D41)."""
+        x = obs[..., : self.obs_dim].astype(np.float64)
         for W, b in self.layers[:-1]:
             x = self._act(x @ W.T + b)
         W, b = self.layers[-1]

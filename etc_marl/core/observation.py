@@ -7,6 +7,11 @@ The fields, their widths and positions are :data:`FIELDS` and :data:`SLICES`, an
 :data:`MEANINGS`: the one table, which docs/ENVIRONMENT.md shows (rendered by
 ``etc_marl.envs.fields.observation_table``, and checked against it by ``tests/test_docs_observation.py``).
 
+Layout 2 (D41) is layout 1 with :data:`ACK_FIELDS` appended — ``acked``, what the agent learns of its last
+message over a channel with acknowledgements (``channel.ack``) — and is what such a scenario observes; layout 1
+(no channel acknowledgements, the default) is unchanged, so a layout-1 policy reads the first :data:`OBS_DIM`
+entries of either.
+
 Nothing here comes from another agent's true state, and there is no episode clock (a trigger that
 knows when the episode ends could game P(q,T); a real radio has no episode end).
 
@@ -55,15 +60,35 @@ OBS_DIM: int = _o
 NORMALIZATIONS = ("symlog", "none")
 #: Layout version written into exported policies: a policy trained on another layout is refused.
 LAYOUT_VERSION = 1
+#: Layout 2 (D41): the fields appended to layout 1 when the scenario's channel acknowledges messages.
+ACK_FIELDS: tuple[tuple[str, int], ...] = (("acked", 1),)
+ACK_MEANINGS: dict[str, str] = {
+    "acked": "fraction of the agent's neighbours holding its latest message, learnt one slot after delivery (D41)",
+}
+ACK_LAYOUT_VERSION = 2
+OBS_DIM_ACK: int = OBS_DIM + sum(w for _, w in ACK_FIELDS)
+_ACKED = OBS_DIM
 # first index of each field, as plain ints (compile-time constants in the numba pass below)
 _E, _E_DOT, _G_BAR, _S_BAR, _V_ERR, _EPS = (SLICES[k].start for k in ("e", "e_dot", "g_bar", "s_bar", "v_err", "eps"))
 _LHS1, _RHS1, _LHS2, _RHS2 = (SLICES[k].start for k in ("lhs1", "rhs1", "lhs2", "rhs2"))
 _MARGIN1, _MARGIN2, _SINCE = (SLICES[k].start for k in ("margin1", "margin2", "since"))
 
 
-def layout() -> dict:
-    """The layout as plain data (for sidecars and docs): field → [start, stop]."""
-    return {"version": LAYOUT_VERSION, "dim": OBS_DIM, "fields": {k: [s.start, s.stop] for k, s in SLICES.items()}}
+def layout(ack: bool = False) -> dict:
+    """The layout as plain data (for sidecars and docs): field → [start, stop]; layout 2 with ``ack`` (D41)."""
+    fields = {k: [s.start, s.stop] for k, s in SLICES.items()}
+    if not ack:
+        return {"version": LAYOUT_VERSION, "dim": OBS_DIM, "fields": fields}
+    o = OBS_DIM
+    for name, w in ACK_FIELDS:
+        fields[name] = [o, o + w]
+        o += w
+    return {"version": ACK_LAYOUT_VERSION, "dim": OBS_DIM_ACK, "fields": fields}
+
+
+def obs_dim(ack: bool = False) -> int:
+    """The width of an agent's view: OBS_DIM, or OBS_DIM_ACK over a channel with acknowledgements."""
+    return OBS_DIM_ACK if ack else OBS_DIM
 
 
 def check_normalization(value: str) -> str:
@@ -125,9 +150,11 @@ def _fill_parallel(X, gbar, sbar, sides, slots, last_bc, qs, qsd, n, p, symlog_o
 
 
 def local_observations(sim, normalization: str = "symlog", out: np.ndarray | None = None) -> np.ndarray:
-    """Every agent's local view [B, N, OBS_DIM] (float32) from a BatchSimulator at its current time."""
+    """Every agent's local view [B, N, OBS_DIM] (float32) from a BatchSimulator at its current time
+    ([B, N, OBS_DIM_ACK], layout 2, when its channel acknowledges messages: ``sim.ack``)."""
+    ack = bool(getattr(sim, "ack", False))
     if out is None:
-        out = np.empty((sim.B, sim.N, OBS_DIM), dtype=np.float32)
+        out = np.empty((sim.B, sim.N, obs_dim(ack)), dtype=np.float32)
     # the reference is one of the fields a batch's episodes share (D32): episode 0's is every episode's
     if sim.scenarios[0].reference is None:
         qs = sim.q  # ε_i is reported as 0 without a reference: q itself stands for q_i*
@@ -150,6 +177,9 @@ def local_observations(sim, normalization: str = "symlog", out: np.ndarray | Non
         normalization == "symlog",
         out,
     )
+    if ack:  # what each sender has learnt of its last message (D41), in [0, 1]
+        acked = sim.acked
+        out[:, :, _ACKED] = np.log1p(acked) if normalization == "symlog" else acked
     return out
 
 

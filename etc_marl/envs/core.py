@@ -33,7 +33,7 @@ import numpy as np
 
 from etc_marl.core.layout import LHS1, LHS2, RHS1, RHS2
 from etc_marl.core.metrics import r_com
-from etc_marl.core.observation import OBS_DIM, check_normalization, local_observations
+from etc_marl.core.observation import check_normalization, local_observations, obs_dim
 from etc_marl.core.reference import agent_targets, reference_batch
 from etc_marl.core.simulator import DEFAULT_BOUND, BatchSimulator, episode_seeds
 from etc_marl.envs.actions import ActionSpec, agent_namer, validate, validate_one
@@ -190,7 +190,7 @@ class FormationBatch:
         #: decisions per episode [B]: T/Δt − 1 of its scenario, capped by max_cycles
         self.limits = np.zeros(B, dtype=np.int64)
         self._shares = np.zeros((B, 0, 0))  # per-episode shares of P (missions: _installed)
-        self.obs_dim = OBS_DIM
+        self.obs_dim = obs_dim(sc.channel.ack)  # layout 2 over a channel with acknowledgements (D41)
         self.randomize = self._check_randomize(randomize)
         self._bind(sc)
 

@@ -103,7 +103,6 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils import parallel_to_aec, wrappers
 from pettingzoo.utils.wrappers.base import BaseWrapper
 
-from etc_marl.core.observation import OBS_DIM
 from etc_marl.envs.actions import NO_ACTION, ActionError
 from etc_marl.envs.core import FormationBatch
 from etc_marl.envs.render import FormationRenderer, render
@@ -180,7 +179,7 @@ class FormationParallelEnv(ParallelEnv, EzPickle):
 
     @functools.cache  # noqa: B019 - one space object per agent, as PettingZoo expects
     def observation_space(self, agent: str) -> spaces.Box:
-        return observation_box(self.core.obs_normalization, (OBS_DIM,))
+        return observation_box(self.core.obs_normalization, (self.core.obs_dim,))
 
     @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Space:

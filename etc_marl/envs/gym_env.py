@@ -85,7 +85,6 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from etc_marl.core.metrics import r_com
-from etc_marl.core.observation import OBS_DIM
 from etc_marl.envs.actions import agent_namer, validate
 from etc_marl.envs.core import FormationBatch
 from etc_marl.envs.render import FormationRenderer, render
@@ -123,7 +122,7 @@ class FormationGymEnv(gym.Env):
         require_one_team_size(family, "Formation-v0", _FIXED_N)
         self.core = FormationBatch(family, 1, **kwargs)
         self.render_mode = render_mode
-        self.observation_space = observation_box(self.core.obs_normalization, (self.core.N * OBS_DIM,))
+        self.observation_space = observation_box(self.core.obs_normalization, (self.core.N * self.core.obs_dim,))
         self.action_space = _action_space(self.core)
         self._name = agent_namer(self.core.N)
         self._renderer: FormationRenderer | None = None
@@ -188,7 +187,7 @@ class FormationVectorEnv(VectorEnv):
         self.core = FormationBatch(family, num_envs, **kwargs)
         self.num_envs = self.core.B
         self.render_mode = render_mode
-        self.single_observation_space = observation_box(self.core.obs_normalization, (self.core.N * OBS_DIM,))
+        self.single_observation_space = observation_box(self.core.obs_normalization, (self.core.N * self.core.obs_dim,))
         self.single_action_space = _action_space(self.core)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)

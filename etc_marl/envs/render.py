@@ -1,4 +1,5 @@
-"""Matplotlib frames of one episode: agents, formation edges, targets, reference, broadcast flashes.
+"""Matplotlib frames of one episode: agents, formation edges, targets, reference, broadcast flashes, and over a
+lossy channel (D38) the links that lost the slot's messages (dashed orange, sender → receiver).
 
 Frames (``render_mode="rgb_array"``) are drawn on a ``matplotlib.figure.Figure`` with its own
 ``FigureCanvasAgg``, without pyplot: they work on a headless machine and leave the caller's backend and
@@ -65,11 +66,32 @@ class FormationRenderer:
             ax.scatter(
                 q[sent, 0], q[sent, 1], s=300, facecolors="none", edgecolors="red", lw=2, zorder=4, label="broadcast"
             )
+        self._draw_losses(ax, q, b)
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_title(f"t = {sim.slots[b] * sim.dt:.2f} s   P = {sim.P[b]:.3g}   messages = {sim.messages[b].sum()}")
         ax.legend(loc="upper right", fontsize=7)
         self.canvas.draw()
         return np.asarray(self.canvas.buffer_rgba())[..., :3].copy()
+
+    def _draw_losses(self, ax, q: np.ndarray, b: int) -> None:
+        """The directed links of episode b that lost the message of the last slot (per-edge estimates, D39)."""
+        sim = self.sim
+        if not getattr(sim, "per_edge", False):
+            return
+        M = int(sim.graphs.nbr_ptr[b, -1])
+        lost = np.flatnonzero(sim.lost[b, :M])
+        receivers = np.repeat(np.arange(sim.N), np.diff(sim.graphs.nbr_ptr[b]))
+        for k, e in enumerate(lost.tolist()):
+            j, i = int(sim.graphs.nbr_idx[b, e]), int(receivers[e])
+            ax.plot(
+                q[[j, i], 0],
+                q[[j, i], 1],
+                "--",
+                color="orange",
+                lw=2,
+                zorder=2,
+                label="lost delivery" if k == 0 else None,
+            )
 
     def show(self, b: int = 0) -> None:
         """``render_mode="human"``: the frame in a matplotlib window (needs a display)."""

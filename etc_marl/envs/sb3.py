@@ -73,7 +73,6 @@ from typing import Any
 
 import numpy as np
 
-from etc_marl.core.observation import OBS_DIM
 from etc_marl.envs.actions import ActionSpec, agent_namer, validate
 from etc_marl.envs.core import FormationBatch
 from etc_marl.envs.source import conditioned_on_team_size, resolve_family, team_size_field, team_weights
@@ -143,7 +142,7 @@ class SharedPolicyVecEnv(VecEnv):
         sizes = [c.B * c.N for c in self.cores]
         self._bounds = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
         super().__init__(
-            int(self._bounds[-1]), observation_box(self.core.obs_normalization, (OBS_DIM,)), self.spec.space()
+            int(self._bounds[-1]), observation_box(self.core.obs_normalization, (self.core.obs_dim,)), self.spec.space()
         )
         if len(self.cores) == 1:
             self._name = agent_namer(self.N, self.B, flat=True)
@@ -211,7 +210,7 @@ class SharedPolicyVecEnv(VecEnv):
             done_ep = term | trunc
             if done_ep.any():
                 ended = np.flatnonzero(done_ep)
-                flat = obs.reshape(-1, OBS_DIM)
+                flat = obs.reshape(-1, core.obs_dim)
                 for b in ended.tolist():
                     for i in range(N):
                         k = b * N + i
@@ -254,5 +253,5 @@ class SharedPolicyVecEnv(VecEnv):
     def _flat(self, obs: list[np.ndarray]) -> np.ndarray:
         """The sub-batches' observations [B_g, N_g, D] as one array [num_envs, D], sub-batch after sub-batch."""
         if len(obs) == 1:
-            return obs[0].reshape(self.num_envs, OBS_DIM)
-        return np.concatenate([o.reshape(-1, OBS_DIM) for o in obs])
+            return obs[0].reshape(self.num_envs, self.core.obs_dim)
+        return np.concatenate([o.reshape(-1, self.core.obs_dim) for o in obs])
