@@ -367,3 +367,24 @@ def test_the_event_raster_marks_lost_deliveries():
     assert sum(ln.get_xdata().size for ln in crosses) == int((roll.lost[:, 0] > 0).sum())
     plain = run_episodes("periodic:5", preset("di-formation").replace(T=0.5), 0)
     assert plain.lost.sum() == 0
+
+
+def test_compare_takes_the_channel_through_the_family(tmp_path, capsys):
+    import json
+
+    from etc_marl.cli import main
+    from etc_marl.scenario.families import family
+
+    d = family("di-formation-family").to_dict()
+    d.update(T={"choice": [0.2, 0.3]}, formation={"polygon": {"N": [3, 4], "side": 2.0}}, name="deaf")
+    d["channel"] = {"kind": "bernoulli", "p_loss": 1.0}
+    path = tmp_path / "deaf.json"
+    path.write_text(json.dumps(d))
+    argv = ["compare", "--scenario", str(path), "--draws", "3", "--policies", "analytic,periodic", "--json"]
+    assert main([*argv, "--out", str(tmp_path / "out")]) == 0
+    records = json.loads(capsys.readouterr().out)["records"]
+    # nothing gets through after t = 0, so every schedule flies the formation always-broadcast flies
+    assert len(records) > 5
+    for r in records:
+        assert r["P_T_rel_always"] == pytest.approx(1.0, rel=1e-12), r["label"]
+    assert len({r["r_com"] for r in records}) > 3  # though they sent different numbers of messages

@@ -13,7 +13,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from etc_marl.core import layout
+from etc_marl.core import edges, layout
 
 
 class Graph(NamedTuple):
@@ -232,18 +232,19 @@ def potential_energy_episode(q, offsets, graph):
 
 
 @njit(cache=True, _nrt=False, inline="always")
-def formation_gradient_bar(i, est, rows, n, p, qi, qdi, offsets, graph, k0, eps_i, epsd_i):
+def formation_gradient_bar(i, Xb, est, rows, n, p, qi, qdi, offsets, graph, k0, eps_i, epsd_i):
     """(ḡ_i, ḡ̇_i) as 3-tuples (eq. (14) and its time derivative) for agent i, from its own state and its
     estimates of its neighbours: r̄_ij = q_i − q̂_j^i, dr̄_ij = q̇_i − q̂̇_j^i (eq. 8), plus k₀ ε_i.
 
-    Agent i's estimate of the neighbour of its CSR entry e is row ``rows[e]`` of ``est`` (columns of the state
-    layout): the episode's state Xb [N, S] with rows = nbr_idx when every neighbour of j shares one estimate
-    of j (eq. (35)), or the per-edge estimates [M, S] with rows = 0 … M − 1 when they do not (D39).
-    offsets [N, n]; qi, qdi, eps_i, epsd_i are 3-tuples.
+    Agent i's estimate of its neighbour j (CSR entry e) is row j of the episode's state Xb [N, S] when every
+    neighbour of j shares one estimate of j (eq. (35); est, rows None), or row rows[e] of the per-edge
+    estimates est [M, S] when they do not (D39; edges.estimates, edges.neighbour_row). offsets [N, n]; qi, qdi,
+    eps_i, epsd_i are 3-tuples.
     """
     QH = layout.q_hat(n, p)
     QHD = layout.qd_hat(n, p)
     nbr_ptr, nbr_idx, nbr_w = graph.nbr_ptr, graph.nbr_idx, graph.nbr_w
+    src = edges.estimates(est, Xb)
     g0 = k0 * eps_i[0]
     g1 = k0 * eps_i[1]
     g2 = k0 * eps_i[2]
@@ -252,13 +253,13 @@ def formation_gradient_bar(i, est, rows, n, p, qi, qdi, offsets, graph, k0, eps_
     d2 = k0 * epsd_i[2]
     for e in range(nbr_ptr[i], nbr_ptr[i + 1]):
         j = nbr_idx[e]
-        r = rows[e]
+        r = edges.neighbour_row(rows, e, j)
         w = nbr_w[e]
-        g0 += w * (qi[0] - est[r, QH] - (offsets[i, 0] - offsets[j, 0]))
-        g1 += w * (qi[1] - est[r, QH + 1] - (offsets[i, 1] - offsets[j, 1]))
-        d0 += w * (qdi[0] - est[r, QHD])
-        d1 += w * (qdi[1] - est[r, QHD + 1])
+        g0 += w * (qi[0] - src[r, QH] - (offsets[i, 0] - offsets[j, 0]))
+        g1 += w * (qi[1] - src[r, QH + 1] - (offsets[i, 1] - offsets[j, 1]))
+        d0 += w * (qdi[0] - src[r, QHD])
+        d1 += w * (qdi[1] - src[r, QHD + 1])
         if n == 3:
-            g2 += w * (qi[2] - est[r, QH + 2] - (offsets[i, 2] - offsets[j, 2]))
-            d2 += w * (qdi[2] - est[r, QHD + 2])
+            g2 += w * (qi[2] - src[r, QH + 2] - (offsets[i, 2] - offsets[j, 2]))
+            d2 += w * (qdi[2] - src[r, QHD + 2])
     return (g0, g1, g2), (d0, d1, d2)

@@ -31,11 +31,10 @@ class Episodes(NamedTuple):
 
 
 class Edges(NamedTuple):
-    """Per-directed-edge estimates (D39), read when ``Params.per_edge``: a lossy or delayed channel, under which
-    the neighbours of j no longer share one estimate of j (eq. (35) fails). Row e of episode b is CSR entry e
-    of its graph: the estimate receiver i (the CSR row holding e) keeps of sender j = nbr_idx[b, e], in the
-    estimate columns [q_hat, S) of the state layout (the own columns are unused). Without per-edge estimates
-    the arrays are placeholders of width 1, never read.
+    """Per-directed-edge estimates (D39), for the kernels' ``*_edges`` entry points: over a lossy or delayed
+    channel the neighbours of j no longer share one estimate of j (eq. (35) fails). Row e of episode b is CSR
+    entry e of its graph: the estimate receiver i (the CSR row holding e) keeps of sender j = nbr_idx[b, e],
+    in the estimate columns [q_hat, S) of the state layout (the own columns are unused).
     """
 
     X: np.ndarray  # [B, M, S] float64, the estimates (columns [q_hat, S))
@@ -93,7 +92,6 @@ class Params(NamedTuple):
     dt: float  # Δt, the length of a slot (D29)
     substeps: int  # RK4 steps per slot (D13)
     bound: float  # |state| beyond which an episode is ended as diverged (D21)
-    per_edge: bool  # one estimate per directed edge (Edges, D39) instead of one per agent (eq. (35))
 
 
 class Scratch(NamedTuple):

@@ -13,14 +13,15 @@ Per-agent state ``X[B, N, S]`` (S = 4n + 2p) as laid out in :mod:`etc_marl.core.
 
 where (q̂, q̂̇, θ̂) is the one estimate of agent i that all its neighbours hold (eq. 35),
 and ``theta_msg[B, N, p]`` is the θ̄ of agent i's last message. That sharing is exact only when every message
-reaches every neighbour at once (the paper's A6). Over a lossy or delayed channel (``Params.per_edge``, D39)
-(q̂, q̂̇, θ̂) of X is agent i's self-estimate q̂_i^i alone — reset whenever i sends, whoever receives; it feeds
-i's trigger (D40) — and each receiver keeps its own estimate of each neighbour in ``Edges.X[B, M, S]``, one
-row per directed edge, reset by the deliveries :mod:`etc_marl.core.channel` routes (``Edges.arrive``,
-``Edges.content``) and integrated beside X with the same RK4 stages; the control law and Theorem 1's Σ_j term
-read those. With every message delivered at once the per-edge rows equal the shared estimate bit for bit (the
-same resets, the same arithmetic), so eq. (35) is then a saving, not an approximation, and the shared path is
-what a perfect channel runs. Inside a slot (D29): deliver the messages
+reaches every neighbour at once (the paper's A6). Over a lossy or delayed channel (D39) eq. (35) no longer
+holds: (q̂, q̂̇, θ̂) of X is then agent i's self-estimate q̂_i^i alone — reset whenever i sends, whoever
+receives; it feeds i's trigger (D40) — and each receiver keeps its own estimate of each neighbour in
+``Edges.X[B, M, S]``, one row per directed edge, reset by the deliveries :mod:`etc_marl.core.channel` routes
+and integrated beside X with the same RK4 stages; the control law and Theorem 1's Σ_j term read those. The
+``*_edges`` entry points take the Edges; the others pass None, for which every per-edge step of
+:mod:`etc_marl.core.edges` compiles to nothing, so the shared path is the code it was before channels. Over
+a perfect channel the per-edge rows equal the shared estimate bit for bit (the same resets, the same
+arithmetic). Inside a slot (D29): deliver the messages
 of ``broadcast[B, N]`` (reset the estimates), integrate [t, t + Δt) with RK4 and ``substeps`` steps and the
 slot's perturbation ``d[B, N, n]`` held (D6, D13), then evaluate P, ‖ε₀‖, ḡ, s̄ and Theorem 1's sides at
 t + Δt. An episode whose state becomes non-finite or leaves ``bound`` is put back to its state at the
@@ -48,6 +49,7 @@ import math
 import numpy as np
 from numba import config, get_thread_id, njit, prange
 
+from etc_marl.core import edges as edge_ops
 from etc_marl.core import layout, vec3
 from etc_marl.core.control import adaptation_rate, control_input, sliding_terms
 from etc_marl.core.estimators import ACCURATE, accurate_estimator_rhs
@@ -72,26 +74,26 @@ def _episode_agents(missions, b):
 @njit(cache=True, _nrt=False, inline="always")
 def _agent_terms(i, Xb, est, rows, n, p, ref, offsets, graph, prm):
     """Agent i's q_i, q̇_i, reference (q_i*, q̇_i*, q̈_i*) and ḡ_i, s̄_i, p̄_i, p̄̇_i (3-tuples); its estimates of
-    its neighbours are rows ``rows`` of ``est`` (formation.formation_gradient_bar)."""
+    its neighbours as formation.formation_gradient_bar reads them (est, rows None: the shared ones)."""
     qi = vec3.load(Xb, i, layout.q(n, p), n)
     qdi = vec3.load(Xb, i, layout.qd(n, p), n)
     q1s, qsd, qsdd = ref  # q̇_i* = q̇₁*, q̈_i* = q̈₁*
     qs = agent_target3(i, q1s, offsets, n)  # q_i* = q₁* + p_i − p₁
     gb, gbd = formation_gradient_bar(
-        i, est, rows, n, p, qi, qdi, offsets, graph, prm.k0, vec3.sub(qi, qs), vec3.sub(qdi, qsd)
+        i, Xb, est, rows, n, p, qi, qdi, offsets, graph, prm.k0, vec3.sub(qi, qs), vec3.sub(qdi, qsd)
     )
     sb, pb, pbd = sliding_terms(gb, gbd, qdi, qsd, qsdd, prm.kp)
     return qi, qdi, qs, qsd, qsdd, gb, sb, pb, pbd
 
 
 @njit(cache=True, _nrt=False)
-def _rhs(Xb, theta_msg_b, t, dX, d_b, b, q1s0, agents, graph, prm, Y, est, rows, XE, thm_e, dXE):
+def _rhs(Xb, theta_msg_b, t, dX, d_b, b, q1s0, agents, graph, prm, Y, est, rows, rate_args):
     """dX[N, S] = dX/dt of episode b at time t: the closed loop and the estimators.
 
     Xb [N, S] the state, theta_msg_b [N, p] the θ̄ of each agent's last message, d_b [N, n] the slot's
-    perturbation, q1s0 [B, n] the references' starts, Y [n, p] scratch. The neighbours' estimates are rows
-    ``rows`` of ``est`` (Xb and nbr_idx, or XE and 0 … M − 1). With ``prm.per_edge`` also dXE [M, S] = the rate
-    of the per-edge estimates XE [M, S] (θ̄ of their last deliveries thm_e [M, p]); otherwise those are unused.
+    perturbation, q1s0 [B, n] the references' starts, Y [n, p] scratch. est, rows, rate_args: the per-edge
+    estimates the neighbours' terms read and (estimates, their messages' θ̄, their rates) for
+    :func:`etc_marl.core.edges.rates`; all None on the shared path (edges.stage).
     """
     N = Xb.shape[0]
     n = agents.offsets.shape[1]
@@ -124,32 +126,7 @@ def _rhs(Xb, theta_msg_b, t, dX, d_b, b, q1s0, agents, graph, prm, Y, est, rows,
         else:  # constant estimator: q̂, q̂̇, θ̂ held (D10)
             for k in range(QH, layout.state_size(n, p)):
                 dX[i, k] = 0.0
-    if prm.per_edge:
-        _edge_rhs(XE, thm_e, dXE, t, ref, agents, graph, prm, Y)
-
-
-@njit(cache=True, _nrt=False)
-def _edge_rhs(XE, thm_e, dXE, t, ref, agents, graph, prm, Y):
-    """dXE [M, S] = the rate of the per-edge estimates XE [M, S] (D39): receiver i's estimate of sender j runs
-    the estimator j's self-estimate runs (estimators module), on its own copy and from the θ̄ of the last
-    message it received (thm_e [M, p]); columns [q_hat, S) only."""
-    N = agents.offsets.shape[0]
-    n = agents.offsets.shape[1]
-    p = agents.theta_true.shape[1]
-    QH = layout.q_hat(n, p)
-    QHD = layout.qd_hat(n, p)
-    q1s, qsd, qsdd = ref
-    for i in range(N):
-        for e in range(graph.nbr_ptr[i], graph.nbr_ptr[i + 1]):
-            if prm.estimator == ACCURATE:
-                qs = agent_target3(graph.nbr_idx[e], q1s, agents.offsets, n)  # the sender's q_j*
-                qh = vec3.load(XE, e, QH, n)
-                qhd = vec3.load(XE, e, QHD, n)
-                vec3.store(dXE, e, QH, n, qhd)
-                accurate_estimator_rhs(e, XE, n, p, thm_e, qh, qhd, qs, qsd, qsdd, prm, Y, dXE)
-            else:
-                for k in range(QH, layout.state_size(n, p)):
-                    dXE[e, k] = 0.0
+    edge_ops.rates(rate_args, t, ref, agents, graph, prm, Y)
 
 
 @njit(cache=True, _nrt=False, inline="always")
@@ -176,8 +153,8 @@ def _project_onto_box(Xb, col, theta_min, theta_max):
 
 @njit(cache=True, _nrt=False)
 def _observe_episode(b, Xb, est, rows, t, q1s0, agents, graph, prm, Y, out):
-    """P, ‖ε₀‖, ḡ, s̄ and Theorem 1's sides of episode b (state Xb [N, S], neighbours' estimates rows ``rows``
-    of ``est``) at time t, into out."""
+    """P, ‖ε₀‖, ḡ, s̄ and Theorem 1's sides of episode b (state Xb [N, S]; per-edge estimates est, rows, or
+    None) at time t, into out."""
     N = Xb.shape[0]
     n = agents.offsets.shape[1]
     p = agents.theta_true.shape[1]
@@ -218,17 +195,10 @@ def _observe_episode(b, Xb, est, rows, t, q1s0, agents, graph, prm, Y, out):
         )
 
 
-@njit(cache=True, _nrt=False, inline="always")
-def _edge_combine(dst, src, h, k, M, lo, S):
-    """dst[e, c] = src[e, c] + h·k[e, c] for the per-edge rows e < M and estimate columns c ∈ [lo, S)."""
-    for e in range(M):
-        for c in range(lo, S):
-            dst[e, c] = src[e, c] + h * k[e, c]
-
-
 @njit(cache=True, _nrt=False)
 def _episode_slot(b, w, ep, broadcast, dist, missions, graphs, prm, scratch, out, edges):
-    """One slot of episode b, an active one, on thread w (module docstring)."""
+    """One slot of episode b, an active one, on thread w (module docstring); edges the Edges, or None on the
+    shared path (every edges.* step then compiles to nothing)."""
     X = ep.X
     N = X.shape[1]
     if out.diverged[b]:  # a diverged episode does not move and sends nothing (D21)
@@ -261,18 +231,8 @@ def _episode_slot(b, w, ep, broadcast, dist, missions, graphs, prm, scratch, out
                 Xb[i, QH + k] = Xb[i, k]
             for k in range(p):
                 thm[i, k] = Xb[i, TH + k]
-    # per-edge estimates (D39): the deliveries the channel routed to this slot reset the receivers' copies
-    per_edge = prm.per_edge
-    XE = edges.X[b]
-    thm_e = edges.theta_msg[b]
-    M = graph.nbr_ptr[N] if per_edge else 0
-    for e in range(M):
-        if edges.arrive[b, e]:
-            for k in range(QH):
-                XE[e, QH + k] = edges.content[b, e, k]
-            for k in range(p):
-                thm_e[e, k] = edges.content[b, e, TH + k]
-    rows = edges.rows if per_edge else graph.nbr_idx  # where the neighbours' estimates are read
+    estages = scratch.edge_stages[w]
+    edge_ops.deliver(edges, b, estages, graph, QH, TH, p)  # and keep their x(t₀)
     stages = scratch.stages[w]
     x0 = stages[X0]
     xt = stages[XT]
@@ -280,17 +240,9 @@ def _episode_slot(b, w, ep, broadcast, dist, missions, graphs, prm, scratch, out
     k2 = stages[K2]
     k3 = stages[K3]
     k4 = stages[K4]
-    estages = scratch.edge_stages[w]
-    ex0 = estages[X0]
-    ext = estages[XT]
-    ek1 = estages[K1]
-    ek2 = estages[K2]
-    ek3 = estages[K3]
-    ek4 = estages[K4]
     for i in range(N):
         for k in range(S):
             x0[i, k] = Xb[i, k]
-    _edge_combine(ex0, XE, 0.0, XE, M, QH, S)
     h = (t1 - t0) / prm.substeps
     Y = scratch.Y[w]
     d_b = dist.d[b, dist.pos[b]]  # the slot's perturbation, held over the slot (D6)
@@ -298,62 +250,30 @@ def _episode_slot(b, w, ep, broadcast, dist, missions, graphs, prm, scratch, out
     q1s0 = ep.q1s0
     for st in range(prm.substeps):
         t = t0 + st * h
-        _rhs(Xb, thm, t, k1, d_b, b, q1s0, agents, graph, prm, Y, XE if per_edge else Xb, rows, XE, thm_e, ek1)
+        est, rows, ra = edge_ops.stage(edges, b, estages, K1)
+        _rhs(Xb, thm, t, k1, d_b, b, q1s0, agents, graph, prm, Y, est, rows, ra)
         for i in range(N):
             for k in range(S):
                 xt[i, k] = Xb[i, k] + 0.5 * h * k1[i, k]
-        _edge_combine(ext, XE, 0.5 * h, ek1, M, QH, S)
-        _rhs(
-            xt,
-            thm,
-            t + 0.5 * h,
-            k2,
-            d_b,
-            b,
-            q1s0,
-            agents,
-            graph,
-            prm,
-            Y,
-            ext if per_edge else xt,
-            rows,
-            ext,
-            thm_e,
-            ek2,
-        )
+        edge_ops.trial(edges, b, estages, graph, QH, 0.5 * h, K1)
+        est, rows, ra = edge_ops.trial_stage(edges, b, estages, K2)
+        _rhs(xt, thm, t + 0.5 * h, k2, d_b, b, q1s0, agents, graph, prm, Y, est, rows, ra)
         for i in range(N):
             for k in range(S):
                 xt[i, k] = Xb[i, k] + 0.5 * h * k2[i, k]
-        _edge_combine(ext, XE, 0.5 * h, ek2, M, QH, S)
-        _rhs(
-            xt,
-            thm,
-            t + 0.5 * h,
-            k3,
-            d_b,
-            b,
-            q1s0,
-            agents,
-            graph,
-            prm,
-            Y,
-            ext if per_edge else xt,
-            rows,
-            ext,
-            thm_e,
-            ek3,
-        )
+        edge_ops.trial(edges, b, estages, graph, QH, 0.5 * h, K2)
+        est, rows, ra = edge_ops.trial_stage(edges, b, estages, K3)
+        _rhs(xt, thm, t + 0.5 * h, k3, d_b, b, q1s0, agents, graph, prm, Y, est, rows, ra)
         for i in range(N):
             for k in range(S):
                 xt[i, k] = Xb[i, k] + h * k3[i, k]
-        _edge_combine(ext, XE, h, ek3, M, QH, S)
-        _rhs(xt, thm, t + h, k4, d_b, b, q1s0, agents, graph, prm, Y, ext if per_edge else xt, rows, ext, thm_e, ek4)
+        edge_ops.trial(edges, b, estages, graph, QH, h, K3)
+        est, rows, ra = edge_ops.trial_stage(edges, b, estages, K4)
+        _rhs(xt, thm, t + h, k4, d_b, b, q1s0, agents, graph, prm, Y, est, rows, ra)
         for i in range(N):
             for k in range(S):
                 Xb[i, k] += h / 6.0 * (k1[i, k] + 2.0 * k2[i, k] + 2.0 * k3[i, k] + k4[i, k])
-        for e in range(M):  # the same combination as X's, entry for entry
-            for k in range(QH, S):
-                XE[e, k] += h / 6.0 * (ek1[e, k] + 2.0 * ek2[e, k] + 2.0 * ek3[e, k] + ek4[e, k])
+        edge_ops.advance(edges, b, estages, graph, QH, h)
         if prm.projection:  # θ̄ kept in A4's box (D28)
             _project_onto_box(Xb, TH, agents.theta_min, agents.theta_max)
     bad = False
@@ -361,19 +281,18 @@ def _episode_slot(b, w, ep, broadcast, dist, missions, graphs, prm, scratch, out
         for k in range(S):
             if not (abs(Xb[i, k]) <= prm.bound):  # also catches NaN
                 bad = True
-    for e in range(M):
-        for k in range(QH, S):
-            if not (abs(XE[e, k]) <= prm.bound):
-                bad = True
+    if edge_ops.out_of_bound(edges, b, graph, QH, prm.bound):
+        bad = True
     t_obs = t1
     if bad:
         for i in range(N):
             for k in range(S):
                 Xb[i, k] = x0[i, k]
-        _edge_combine(XE, ex0, 0.0, ex0, M, QH, S)
+        edge_ops.restore(edges, b, estages, graph, QH)
         out.diverged[b] = True
         t_obs = t0
-    _observe_episode(b, Xb, XE if per_edge else Xb, rows, t_obs, q1s0, agents, graph, prm, Y, out)
+    est, rows = edge_ops.observed(edges, b)
+    _observe_episode(b, Xb, est, rows, t_obs, q1s0, agents, graph, prm, Y, out)
     # Theorem 1's decision for the next slot, from the sides just computed (a diverged episode sends nothing)
     sides = out.sides[b]
     for i in range(N):
@@ -382,12 +301,11 @@ def _episode_slot(b, w, ep, broadcast, dist, missions, graphs, prm, scratch, out
 
 
 @njit(cache=True, _nrt=False)
-def slot_serial(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs, edges):
+def slot_serial(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs):
     """One slot of every active episode, one after the other.
 
     episodes, perturbations, missions, graphs, params, scratch, outputs: the structures of
-    :mod:`etc_marl.core.kernel_args` (and formation.Graphs) as plain tuples, edges the Edges (read with
-    ``params.per_edge``); broadcast [B, N] bool, the
+    :mod:`etc_marl.core.kernel_args` (and formation.Graphs) as plain tuples; broadcast [B, N] bool, the
     decisions for this slot; active [B] bool, the episodes to step. Each active episode's clock advances by
     one slot and ``outputs`` holds what the slot produced at its end.
     """
@@ -400,18 +318,66 @@ def slot_serial(episodes, broadcast, active, perturbations, missions, graphs, pa
     prm = Params(*params)
     scr = Scratch(*scratch)
     out = Outputs(*outputs)
-    edg = Edges(*edges)
     for b in range(ep.X.shape[0]):
         # the others (finished, or held while others are reset) are left as they are; tested here, not inside the
         # call, whose ~30 array arguments cost ≈ 45 ns even to return at once: a batch of mixed horizons or an
         # autoreset holds many inactive episodes
         if active[b]:
+            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, None)
+
+
+@njit(cache=True, _nrt=False, parallel=True)
+def slot_parallel(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs):
+    """As :func:`slot_serial`, episodes spread over threads with ``prange``."""
+    ep = Episodes(*episodes)
+    dist = Perturbations(*perturbations)
+    msn = Missions(*missions)
+    grs = Graphs(*graphs)
+    prm = Params(*params)
+    scr = Scratch(*scratch)
+    out = Outputs(*outputs)
+    for b in prange(ep.X.shape[0]):
+        if active[b]:  # as in slot_serial
+            _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, None)
+
+
+@njit(cache=True, _nrt=False)
+def observe(episodes, times, missions, graphs, params, scratch, outputs):
+    """P, ‖ε₀‖, ḡ, s̄ and Theorem 1's sides of every episode at its time times[b] [B], without integrating
+    (the other arguments as :func:`slot_serial`)."""
+    ep = Episodes(*episodes)
+    msn = Missions(*missions)
+    grs = Graphs(*graphs)
+    prm = Params(*params)
+    scr = Scratch(*scratch)
+    out = Outputs(*outputs)
+    Y = scr.Y[0]
+    for b in range(ep.X.shape[0]):
+        agents = _episode_agents(msn, b)
+        graph = episode_graph(grs, b)
+        _observe_episode(b, ep.X[b], None, None, times[b], ep.q1s0, agents, graph, prm, Y, out)
+
+
+# The entry points of the per-edge estimates (D39): as the three above, with the Edges (edges) last.
+@njit(cache=True, _nrt=False)
+def slot_serial_edges(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs, edges):
+    """:func:`slot_serial` with one estimate per directed edge (``edges``: the Edges as a plain tuple)."""
+    ep = Episodes(*episodes)
+    dist = Perturbations(*perturbations)
+    msn = Missions(*missions)
+    grs = Graphs(*graphs)
+    prm = Params(*params)
+    scr = Scratch(*scratch)
+    out = Outputs(*outputs)
+    edg = Edges(*edges)
+    for b in range(ep.X.shape[0]):
+        if active[b]:
             _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, edg)
 
 
 @njit(cache=True, _nrt=False, parallel=True)
-def slot_parallel(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs, edges):
-    """As :func:`slot_serial`, episodes spread over threads with ``prange``."""
+def slot_parallel_edges(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs, edges):
+    """:func:`slot_parallel` with one estimate per directed edge."""
     ep = Episodes(*episodes)
     dist = Perturbations(*perturbations)
     msn = Missions(*missions)
@@ -421,14 +387,13 @@ def slot_parallel(episodes, broadcast, active, perturbations, missions, graphs, 
     out = Outputs(*outputs)
     edg = Edges(*edges)
     for b in prange(ep.X.shape[0]):
-        if active[b]:  # as in slot_serial
+        if active[b]:
             _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, edg)
 
 
 @njit(cache=True, _nrt=False)
-def observe(episodes, times, missions, graphs, params, scratch, outputs, edges):
-    """P, ‖ε₀‖, ḡ, s̄ and Theorem 1's sides of every episode at its time times[b] [B], without integrating
-    (the other arguments as :func:`slot_serial`)."""
+def observe_edges(episodes, times, missions, graphs, params, scratch, outputs, edges):
+    """:func:`observe` with one estimate per directed edge."""
     ep = Episodes(*episodes)
     msn = Missions(*missions)
     grs = Graphs(*graphs)
@@ -440,15 +405,12 @@ def observe(episodes, times, missions, graphs, params, scratch, outputs, edges):
     for b in range(ep.X.shape[0]):
         agents = _episode_agents(msn, b)
         graph = episode_graph(grs, b)
-        if prm.per_edge:
-            _observe_episode(b, ep.X[b], edg.X[b], edg.rows, times[b], ep.q1s0, agents, graph, prm, Y, out)
-        else:
-            _observe_episode(b, ep.X[b], ep.X[b], graph.nbr_idx, times[b], ep.q1s0, agents, graph, prm, Y, out)
+        _observe_episode(b, ep.X[b], edg.X[b], edg.rows, times[b], ep.q1s0, agents, graph, prm, Y, out)
 
 
 def empty_scratch(N: int, n: int, p: int, M: int = 1) -> Scratch:
-    """Scratch buffers for N agents of a model with n coordinates and p parameters, one set per thread; M rows
-    of per-edge estimates (1: none, a placeholder).
+    """Scratch buffers for N agents of a model with n coordinates and p parameters, one set per thread; the
+    stages of M rows of per-edge estimates (1: a placeholder, on the shared path).
 
     Sized for numba's maximum number of threads (``NUMBA_NUM_THREADS``), not the current one: a later
     ``numba.set_num_threads`` can raise the current count up to that maximum, and the kernel, compiled without

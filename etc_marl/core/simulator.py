@@ -223,7 +223,6 @@ class BatchSimulator:
             dt=float(sc.dt),
             substeps=int(sc.substeps),
             bound=float(bound),
-            per_edge=False,  # switched on by _fit_channel when a channel needs it
         )
         self.parallel = B >= _PARALLEL_MIN_B if parallel is None else bool(parallel)
         self._kernel = kn.slot_parallel if self.parallel else kn.slot_serial
@@ -270,8 +269,9 @@ class BatchSimulator:
         self._zero_dbuf = np.zeros((B, 1, N, n))
         self._d_pos_zero = np.zeros(B, dtype=np.int64)
         # channels (D38, D39): each episode's law; the per-edge estimates and the channel's queues, placeholders of
-        # width 1 until a channel needs them (_fit_channel)
+        # width 1 until a channel needs them (_fit_channel), which also switches the kernels to their *_edges forms
         self._force_per_edge = bool(per_edge)
+        self._per_edge = False
         self.ack = bool(sc.channel.ack)  # shared by the batch (check_same_system): the observation's layout
         self._msg_width = layout.q_hat(n, p)
         S = layout.state_size(n, p)
@@ -363,10 +363,6 @@ class BatchSimulator:
         """Whether the batch keeps one estimate per directed edge (D39) rather than one per agent (eq. (35))."""
         return self._per_edge
 
-    @property
-    def _per_edge(self) -> bool:
-        return bool(self._params.per_edge)
-
     def _fit_channel(self, at_least: BatchSimulator | None = None) -> None:
         """Size the per-edge estimates and the channel's queues for the episodes' channels and graphs (and for
         ``at_least``'s, before copying its episodes), switching the per-edge estimates on when one needs them.
@@ -402,7 +398,8 @@ class BatchSimulator:
             self._scratch = kn.empty_scratch(N, self.n, p, M)
         if switch_on:
             self._share_to_edges(np.flatnonzero(self._started))
-            self._params = self._params._replace(per_edge=True)
+            self._per_edge = True
+            self._kernel = kn.slot_parallel_edges if self.parallel else kn.slot_serial_edges
         self._k_channel_tuples()
 
     def _share_to_edges(self, idx: np.ndarray) -> None:
@@ -423,7 +420,6 @@ class BatchSimulator:
         )
         self._k_law = tuple(ch.ChannelLaw(self._ch_kind, self._ch_loss, self._ch_delay, self._ch_cdf))
         self._k_chstate = tuple(getattr(self, "_ch_" + name) for name in ch.ChannelState._fields)
-        self._k_params = tuple(self._params)
         self._k_scratch = tuple(self._scratch)
 
     @property
@@ -778,21 +774,40 @@ class BatchSimulator:
             perturbations = self._k_drawn
         else:
             perturbations = self._k_unperturbed
-        if self._per_edge:  # this slot's deliveries, drawn before the kernel integrates it (D38)
-            ch.route(
-                self._d_keys,
-                self.slots,
-                active,
+        if self._per_edge:
+            self._advance_edges(bc, active, perturbations)
+        else:
+            self._kernel(
+                self._k_episodes,
                 bc,
-                self.X,
-                self._msg_width,
-                self.graphs.nbr_ptr,
-                self.graphs.nbr_idx,
-                self._k_law,
-                self._k_chstate,
-                self._arrive,
-                self._content,
+                active,
+                perturbations,
+                self._k_missions,
+                self._k_graphs,
+                self._k_params,
+                self._k_scratch,
+                self._k_outputs,
             )
+        return StepResult(
+            float(self.slots.max() * self.dt), self.P, self.eps0, self.delivered.sum(axis=1), self.diverged
+        )
+
+    def _advance_edges(self, bc: np.ndarray, active: np.ndarray, perturbations: tuple) -> None:
+        """The slot with per-edge estimates (D39): the channel routes its messages (D38), then the kernel runs."""
+        ch.route(
+            self._d_keys,
+            self.slots,
+            active,
+            bc,
+            self.X,
+            self._msg_width,
+            self.graphs.nbr_ptr,
+            self.graphs.nbr_idx,
+            self._k_law,
+            self._k_chstate,
+            self._arrive,
+            self._content,
+        )
         self._kernel(
             self._k_episodes,
             bc,
@@ -804,9 +819,6 @@ class BatchSimulator:
             self._k_scratch,
             self._k_outputs,
             self._k_edges,
-        )
-        return StepResult(
-            float(self.slots.max() * self.dt), self.P, self.eps0, self.delivered.sum(axis=1), self.diverged
         )
 
     # -- branching: a lookahead from the episodes' current state ----------------------------------------
@@ -886,7 +898,7 @@ class BatchSimulator:
 
     def observe_now(self) -> None:
         """Recompute P, ‖ε₀‖, ḡ, s̄ and the sides at the current time from X (after editing X by hand)."""
-        kn.observe(
+        args = (
             self._k_episodes,
             self.slots * self.dt,
             self._k_missions,
@@ -894,8 +906,11 @@ class BatchSimulator:
             self._k_params,
             self._k_scratch,
             self._k_outputs,
-            self._k_edges,
         )
+        if self._per_edge:
+            kn.observe_edges(*args, self._k_edges)
+        else:
+            kn.observe(*args)
         self._ctc[:] = trigger_condition(self.sides) & ~self.diverged[:, None]
 
 

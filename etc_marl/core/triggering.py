@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from etc_marl.core import layout, vec3
+from etc_marl.core import edges, layout, vec3
 from etc_marl.core.layout import LHS1, LHS2, RHS1, RHS2
 from etc_marl.models import regressor3
 
@@ -41,16 +41,15 @@ def trigger_sides(i, Xb, est, rows, n, p, qi, qdi, gb, sb, pb, pbd, qsd, graph, 
     """The four sides of Theorem 1's conditions for agent i, written to out[r, LHS1:RHS2 + 1].
 
     Xb [N, S] is the episode's state (:mod:`etc_marl.core.layout`): e, ė come from agent i's self-estimate
-    q̂_i^i, which it resets whenever it sends, whether or not anyone receives (D40); its estimate of the
-    neighbour of CSR entry e is row ``rows[e]`` of ``est`` (as in formation.formation_gradient_bar: Xb and
-    nbr_idx when the estimates are shared, eq. (35); the per-edge estimates otherwise, D39). qi, qdi, gb, sb,
-    pb, pbd, qsd (q_i, q̇_i,
+    q̂_i^i, which it resets whenever it sends, whether or not anyone receives (D40); its estimates of its
+    neighbours are read as in formation.formation_gradient_bar (Xb when they are shared, eq. (35), est and
+    rows None; the per-edge estimates otherwise, D39). qi, qdi, gb, sb, pb, pbd, qsd (q_i, q̇_i,
     ḡ_i, s̄_i, p̄_i, p̄̇_i, q̇_i*) are 3-tuples; graph the episode's Graph (its k_ij and α_M); theta_min/max [p]
     A4's box; prm the kernel's Params (gains, η, η₂); Y [n, p] scratch.
     """
     kp, kg, ks, b, kM, kC = prm.kp, prm.kg, prm.ks, prm.b, prm.kM, prm.kC
     alpha_M, eta, eta2 = graph.alpha_M, prm.eta, prm.eta2
-    nbr_ptr, nbr_w = graph.nbr_ptr, graph.nbr_w
+    nbr_ptr, nbr_idx, nbr_w = graph.nbr_ptr, graph.nbr_idx, graph.nbr_w
     TH = layout.theta_bar(n, p)
     QH = layout.q_hat(n, p)
     QHD = layout.qd_hat(n, p)
@@ -61,8 +60,9 @@ def trigger_sides(i, Xb, est, rows, n, p, qi, qdi, gb, sb, pb, pbd, qsd, graph, 
     dv = vec3.sub(qdi, qsd)
     # Σ_j k_ji (‖q̂̇_j^i‖ + η₂)²: agent i's estimates of its neighbours' velocities (K symmetric)
     sk = 0.0
+    src = edges.estimates(est, Xb)
     for e_ in range(nbr_ptr[i], nbr_ptr[i + 1]):
-        a = vec3.norm(vec3.load(est, rows[e_], QHD, n)) + eta2
+        a = vec3.norm(vec3.load(src, edges.neighbour_row(rows, e_, nbr_idx[e_]), QHD, n)) + eta2
         sk += nbr_w[e_] * a * a
     # w = ‖ |Y_i| Δθ_i,max ‖ with Y_i = Y(q_i, q̇_i, p̄̇_i, p̄_i) (eq. 30)
     regressor3(prm.model, qi, qdi, pbd, pb, Y)
