@@ -2,7 +2,7 @@
 dynamic trigger (Girard), periodic schedules and always-broadcast over lossy and delayed channels (D38), on
 held-out draws of a scenario family.
 
-    python examples/channels.py [--draws 20] [--family di-formation-family ss-formation-family] [--json OUT]
+    python examples/channels.py [--draws 50] [--family di-formation-family ss-formation-family] [--json OUT]
 
 Each channel is set on every draw of the family (the draws' missions do not change: every field has its own
 stream). Each point meets the same draws under every channel. P(q,T) and P_tail are divided by
@@ -29,9 +29,7 @@ CHANNELS = {
     "10 % loss": {"kind": "bernoulli", "p_loss": 0.1},
     "30 % loss": {"kind": "bernoulli", "p_loss": 0.3},
     "bursty (GE)": {"kind": "gilbert_elliott", "p_gb": 0.05, "p_bg": 0.2, "loss_good": 0.0, "loss_bad": 1.0},
-    "delay 1": {"delay": 1},
-    "delay 3": {"delay": 3},
-    "delay 5": {"delay": 5},
+    **{f"delay {d}": {"delay": d} for d in range(1, 6)},
 }
 #: (label, policy factory) per family: the family's η and a tenth of it, two dynamic θ, two periods, always.
 POINTS = {
@@ -97,7 +95,7 @@ def run(name: str, draws: int) -> list[dict]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--draws", type=int, default=20)
+    ap.add_argument("--draws", type=int, default=50)
     ap.add_argument("--family", nargs="+", default=list(POINTS))
     ap.add_argument("--json", help="also write the rows to this file")
     args = ap.parse_args()
