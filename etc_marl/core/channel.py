@@ -104,14 +104,15 @@ def _link_step(kind, loss, seed, link, k, bad):
 
 
 @njit(cache=True)
-def route(keys, slots, active, broadcast, X, width, nbr_ptr, nbr_idx, law_t, state_t, arrive, content):
+def route(keys, slots, active, broadcast, X, width, nbr_ptr, nbr_idx, law_t, state_t, arrive, content, version):
     """The deliveries of the coming slot of every active episode b (its slot k = slots[b]).
 
     keys [B] uint64 (the episodes' hash keys), broadcast [B, N] bool (the slot's decisions), X [B, N, S] (the
     state at the slot's start: a message is its sender's first ``width`` = 2n + p columns), nbr_ptr [B, N + 1]
     and nbr_idx [B, M] the graphs' CSR lists (row i: receiver i; entry e: sender nbr_idx[b, e]), law a
-    ChannelLaw, state a ChannelState (updated). Fills arrive [B, M] and content [B, M, width] for the kernel
-    and state.lost / state.acked. At k = 0 every message is delivered at once (the initialisation, D8).
+    ChannelLaw, state a ChannelState (updated). Fills arrive [B, M] and content [B, M, width] for the kernel,
+    version [B, M] (which message each edge holds and since when: k·128 + its age, unique as delays stay below
+    128 slots) and state.lost / state.acked. At k = 0 every message is delivered at once (the initialisation, D8).
     ``law_t`` and ``state_t`` are the two as plain tuples (named again here: kernels module docstring).
     """
     law = ChannelLaw(*law_t)
@@ -171,6 +172,7 @@ def route(keys, slots, active, broadcast, X, width, nbr_ptr, nbr_idx, law_t, sta
                         state.pending[b, e, a] = NONE
                         if not arrive[b, e]:
                             arrive[b, e] = True
+                            version[b, e] = k * 128 + a
                             for c in range(width):
                                 content[b, e, c] = state.history[b, j, a, c]
                             if k - a == state.latest[b, j]:

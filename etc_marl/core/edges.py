@@ -58,21 +58,25 @@ def _neighbour_row(rows, e, j):
 
 
 # -- the slot's steps --------------------------------------------------------------------------------------
-def deliver(edges, b, estages, graph, QH, TH, p):
-    """Reset the per-edge estimates the channel delivers to in this slot (Edges.arrive, Edges.content) and
-    keep x(t₀) of them in estages[X0]."""
+def deliver(edges, b, estages, canon, graph, QH, TH, p):
+    """Reset the per-edge estimates the channel delivers to in this slot (Edges.arrive, Edges.content), keep
+    x(t₀) of them in estages[X0], and set canon [M]: the first edge of the same sender that took the same
+    message at the same slot (Edges.version), whose estimate this edge's therefore equals, bit for bit, all
+    slot long — its rates are computed once and copied (:func:`rates`). Over a perfect channel, or wherever
+    every neighbour received, that is one estimate per sender, as on the shared path."""
 
 
 @overload(deliver, inline="always")
-def _deliver(edges, b, estages, graph, QH, TH, p):
+def _deliver(edges, b, estages, canon, graph, QH, TH, p):
     if _none(edges):
-        return lambda edges, b, estages, graph, QH, TH, p: None
+        return lambda edges, b, estages, canon, graph, QH, TH, p: None
 
-    def impl(edges, b, estages, graph, QH, TH, p):
+    def impl(edges, b, estages, canon, graph, QH, TH, p):
         XE = edges.X[b]
         thm_e = edges.theta_msg[b]
         x0 = estages[_X0]
         S = XE.shape[1]
+        nbr_idx = graph.nbr_idx
         for e in range(graph.nbr_ptr[graph.nbr_ptr.shape[0] - 1]):
             if edges.arrive[b, e]:
                 for k in range(QH):
@@ -81,32 +85,46 @@ def _deliver(edges, b, estages, graph, QH, TH, p):
                     thm_e[e, k] = edges.content[b, e, TH + k]
             for k in range(QH, S):
                 x0[e, k] = XE[e, k]
+            c = e
+            for f in range(e):
+                if nbr_idx[f] == nbr_idx[e] and edges.version[b, f] == edges.version[b, e]:
+                    c = f
+                    break
+            canon[e] = c
 
     return impl
 
 
-def stage(edges, b, estages, k):
+def stage(edges, b, estages, canon, k):
     """(est, rows, rate_args) for the first right-hand side of an RK4 step: the per-edge estimates it reads
-    (the current ones), their rows, and (estimates, θ̄ of their messages, estages[k]) for their rates;
+    (the current ones), their rows, and (estimates, θ̄ of their messages, estages[k], canon) for their rates;
     (None, None, None) on the shared path."""
 
 
 @overload(stage, inline="always")
-def _stage(edges, b, estages, k):
+def _stage(edges, b, estages, canon, k):
     if _none(edges):
-        return lambda edges, b, estages, k: (None, None, None)
-    return lambda edges, b, estages, k: (edges.X[b], edges.rows, (edges.X[b], edges.theta_msg[b], estages[k]))
+        return lambda edges, b, estages, canon, k: (None, None, None)
+    return lambda edges, b, estages, canon, k: (
+        edges.X[b],
+        edges.rows,
+        (edges.X[b], edges.theta_msg[b], estages[k], canon),
+    )
 
 
-def trial_stage(edges, b, estages, k):
+def trial_stage(edges, b, estages, canon, k):
     """As :func:`stage` for the other right-hand sides: they read the trial state estages[XT]."""
 
 
 @overload(trial_stage, inline="always")
-def _trial_stage(edges, b, estages, k):
+def _trial_stage(edges, b, estages, canon, k):
     if _none(edges):
-        return lambda edges, b, estages, k: (None, None, None)
-    return lambda edges, b, estages, k: (estages[_XT], edges.rows, (estages[_XT], edges.theta_msg[b], estages[k]))
+        return lambda edges, b, estages, canon, k: (None, None, None)
+    return lambda edges, b, estages, canon, k: (
+        estages[_XT],
+        edges.rows,
+        (estages[_XT], edges.theta_msg[b], estages[k], canon),
+    )
 
 
 def rates(rate_args, t, ref, agents, graph, prm, Y):
@@ -124,7 +142,7 @@ def _rates(rate_args, t, ref, agents, graph, prm, Y):
 
 @njit(cache=True, _nrt=False)
 def _edge_rhs(rate_args, ref, agents, graph, prm, Y):
-    XE, thm_e, dXE = rate_args
+    XE, thm_e, dXE, canon = rate_args
     N = agents.offsets.shape[0]
     n = agents.offsets.shape[1]
     p = agents.theta_true.shape[1]
@@ -133,7 +151,11 @@ def _edge_rhs(rate_args, ref, agents, graph, prm, Y):
     q1s, qsd, qsdd = ref
     for i in range(N):
         for e in range(graph.nbr_ptr[i], graph.nbr_ptr[i + 1]):
-            if prm.estimator == ACCURATE:
+            c = canon[e]
+            if c != e:  # the same estimate as edge c < e, whose rates are done: the same numbers
+                for k in range(QH, layout.state_size(n, p)):
+                    dXE[e, k] = dXE[c, k]
+            elif prm.estimator == ACCURATE:
                 qs = agent_target3(graph.nbr_idx[e], q1s, agents.offsets, n)  # the sender's q_j*
                 qh = vec3.load(XE, e, QH, n)
                 qhd = vec3.load(XE, e, QHD, n)

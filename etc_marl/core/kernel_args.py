@@ -41,6 +41,8 @@ class Edges(NamedTuple):
     theta_msg: np.ndarray  # [B, M, p] float64, θ̄ of the last message delivered on edge e
     arrive: np.ndarray  # [B, M] bool, edge e delivers a message in this slot (etc_marl.core.channel)
     content: np.ndarray  # [B, M, 2n + p] float64, what it delivers: (q, q̇, θ̄) of the sender when it sent
+    version: np.ndarray  # [B, M] int64, which message edge e last took, and when: equal on two edges of one
+    #                      sender ⇒ equal estimates (each then computed once, edges.deliver)
     rows: np.ndarray  # [M] int64, 0 … M − 1: the row of edge e's estimate (in place of nbr_idx, shared path)
 
 
@@ -100,6 +102,7 @@ class Scratch(NamedTuple):
     stages: np.ndarray  # [W, 6, N, S] float64: x(t₀), the RK4 trial state and k₁…k₄
     Y: np.ndarray  # [W, n, p] float64, the regressor Y(q, q̇, x₁, x₂)
     edge_stages: np.ndarray  # [W, 6, M, S] float64: the same stages of the per-edge estimates (width 1 unused)
+    edge_canon: np.ndarray  # [W, M] int64, the first edge holding the same estimate as edge e (edges.deliver)
 
 
 class Outputs(NamedTuple):

@@ -232,7 +232,8 @@ def _episode_slot(b, w, ep, broadcast, dist, missions, graphs, prm, scratch, out
             for k in range(p):
                 thm[i, k] = Xb[i, TH + k]
     estages = scratch.edge_stages[w]
-    edge_ops.deliver(edges, b, estages, graph, QH, TH, p)  # and keep their x(t₀)
+    canon = scratch.edge_canon[w]
+    edge_ops.deliver(edges, b, estages, canon, graph, QH, TH, p)  # and keep their x(t₀)
     stages = scratch.stages[w]
     x0 = stages[X0]
     xt = stages[XT]
@@ -250,25 +251,25 @@ def _episode_slot(b, w, ep, broadcast, dist, missions, graphs, prm, scratch, out
     q1s0 = ep.q1s0
     for st in range(prm.substeps):
         t = t0 + st * h
-        est, rows, ra = edge_ops.stage(edges, b, estages, K1)
+        est, rows, ra = edge_ops.stage(edges, b, estages, canon, K1)
         _rhs(Xb, thm, t, k1, d_b, b, q1s0, agents, graph, prm, Y, est, rows, ra)
         for i in range(N):
             for k in range(S):
                 xt[i, k] = Xb[i, k] + 0.5 * h * k1[i, k]
         edge_ops.trial(edges, b, estages, graph, QH, 0.5 * h, K1)
-        est, rows, ra = edge_ops.trial_stage(edges, b, estages, K2)
+        est, rows, ra = edge_ops.trial_stage(edges, b, estages, canon, K2)
         _rhs(xt, thm, t + 0.5 * h, k2, d_b, b, q1s0, agents, graph, prm, Y, est, rows, ra)
         for i in range(N):
             for k in range(S):
                 xt[i, k] = Xb[i, k] + 0.5 * h * k2[i, k]
         edge_ops.trial(edges, b, estages, graph, QH, 0.5 * h, K2)
-        est, rows, ra = edge_ops.trial_stage(edges, b, estages, K3)
+        est, rows, ra = edge_ops.trial_stage(edges, b, estages, canon, K3)
         _rhs(xt, thm, t + 0.5 * h, k3, d_b, b, q1s0, agents, graph, prm, Y, est, rows, ra)
         for i in range(N):
             for k in range(S):
                 xt[i, k] = Xb[i, k] + h * k3[i, k]
         edge_ops.trial(edges, b, estages, graph, QH, h, K3)
-        est, rows, ra = edge_ops.trial_stage(edges, b, estages, K4)
+        est, rows, ra = edge_ops.trial_stage(edges, b, estages, canon, K4)
         _rhs(xt, thm, t + h, k4, d_b, b, q1s0, agents, graph, prm, Y, est, rows, ra)
         for i in range(N):
             for k in range(S):
@@ -422,4 +423,5 @@ def empty_scratch(N: int, n: int, p: int, M: int = 1) -> Scratch:
         stages=np.zeros((threads, N_STAGE, N, S)),
         Y=np.zeros((threads, n, p)),
         edge_stages=np.zeros((threads, N_STAGE, max(1, M), S)),
+        edge_canon=np.zeros((threads, max(1, M)), dtype=np.int64),
     )

@@ -283,6 +283,7 @@ class BatchSimulator:
         self._thm_e = np.zeros((B, 1, p))
         self._arrive = np.zeros((B, 1), dtype=np.bool_)
         self._content = np.zeros((B, 1, self._msg_width))
+        self._version = np.zeros((B, 1), dtype=np.int64)
         for name, arr in zip(ch.ChannelState._fields, ch.empty_state(B, N, 1, 1, self._msg_width), strict=True):
             setattr(self, "_ch_" + name, arr)
         self._edge_rows = np.zeros(1, dtype=np.int64)
@@ -388,6 +389,7 @@ class BatchSimulator:
             self._thm_e = _grown(self._thm_e, (B, M, p), 0.0)
             self._arrive = _grown(self._arrive, (B, M), False)
             self._content = _grown(self._content, (B, M, w), 0.0)
+            self._version = _grown(self._version, (B, M), 0)
             self._ch_bad = _grown(self._ch_bad, (B, M), False)
             self._ch_history = _grown(self._ch_history, (B, N, H, w), 0.0)
             self._ch_pending = _grown(self._ch_pending, (B, M, H), ch.NONE)
@@ -410,13 +412,21 @@ class BatchSimulator:
             senders = self.graphs.nbr_idx[b, :M]
             self._XE[b, :M] = self.X[b, senders]
             self._thm_e[b, :M] = self.theta_msg[b, senders]
+            self._version[b] = 0  # every neighbour of j holds j's one estimate
             self._ch_latest[b] = self.last_broadcast[b]
             self._ch_holds_latest[b] = True
 
     def _k_channel_tuples(self) -> None:
         """The kernel's and the router's argument tuples of the channel's arrays (rebuilt when they are)."""
         self._k_edges = tuple(
-            Edges(X=self._XE, theta_msg=self._thm_e, arrive=self._arrive, content=self._content, rows=self._edge_rows)
+            Edges(
+                X=self._XE,
+                theta_msg=self._thm_e,
+                arrive=self._arrive,
+                content=self._content,
+                version=self._version,
+                rows=self._edge_rows,
+            )
         )
         self._k_law = tuple(ch.ChannelLaw(self._ch_kind, self._ch_loss, self._ch_delay, self._ch_cdf))
         self._k_chstate = tuple(getattr(self, "_ch_" + name) for name in ch.ChannelState._fields)
@@ -807,6 +817,7 @@ class BatchSimulator:
             self._k_chstate,
             self._arrive,
             self._content,
+            self._version,
         )
         self._kernel(
             self._k_episodes,
@@ -830,7 +841,7 @@ class BatchSimulator:
         "P", "eps0", "gbar", "sbar", "sides", "_ctc",
         "_q0", "_qd0", "_offsets", "_theta_true", "_num_slots", "_mismatch", "_scenario_dmax", "dmax",
         "_d", "_d_pos", "_d_keys", "_d_start", "_d_state", "_started",
-        "_ch_kind", "_ch_loss", "_ch_delay", "_ch_cdf", "_XE", "_thm_e", "_arrive", "_content",
+        "_ch_kind", "_ch_loss", "_ch_delay", "_ch_cdf", "_XE", "_thm_e", "_arrive", "_content", "_version",
         "_ch_bad", "_ch_history", "_ch_pending", "_ch_last_arrival", "_ch_latest", "_ch_holds_latest", "_ch_lost",
         "_ch_acked",
     )  # fmt: skip
