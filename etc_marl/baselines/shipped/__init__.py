@@ -60,6 +60,9 @@ def select_shipped(scenario: Scenario | str | Path) -> tuple[list[Path], list[tu
         except json.JSONDecodeError as err:
             skipped.append((npz, f"its sidecar is not valid JSON ({err})"))
             continue
+        if "family" in meta:  # trained on a family, not a scenario: select_shipped_family picks it
+            skipped.append((npz, "a family policy (compare it over its family: --scenario FAMILY)"))
+            continue
         why = "no weights file beside the sidecar" if not npz.exists() else incompatibility(meta, sc)
         if why is None:
             fit.append(npz)
@@ -71,3 +74,31 @@ def select_shipped(scenario: Scenario | str | Path) -> tuple[list[Path], list[tu
 def shipped_policies(scenario: Scenario | str | Path) -> list[Path]:
     """The shipped policies that fit ``scenario`` (a Scenario, preset name or file), by file name."""
     return select_shipped(scenario)[0]
+
+
+def select_shipped_family(family_dict: dict, probe: int = 8) -> list[Path]:
+    """The shipped family policies trained on the family ``family_dict`` (a Family's ``to_dict()``): those whose
+    sidecar's ``family``, read with today's defaults, draws the same missions for the draw seeds 0 … probe − 1
+    (a family file that changes any distribution does not get them; a field added since keeps its default)."""
+    from etc_marl.scenario.family import Family
+
+    def missions(fam_dict: dict) -> list[dict]:
+        return [
+            {k: v for k, v in sc.to_dict().items() if k != "name"}
+            for sc in Family.from_dict(fam_dict).draws(range(probe))
+        ]
+
+    want = missions(family_dict)
+    fit = []
+    for side in sorted(HERE.glob("*.json")):
+        npz = side.with_suffix(".npz")
+        try:
+            meta = json.loads(side.read_text())
+            if "family" not in meta or not npz.exists():
+                continue
+            got = missions(meta["family"])
+        except (json.JSONDecodeError, ValueError, TypeError, KeyError):
+            continue
+        if got == want:
+            fit.append(npz)
+    return fit
