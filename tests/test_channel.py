@@ -388,3 +388,23 @@ def test_compare_takes_the_channel_through_the_family(tmp_path, capsys):
     for r in records:
         assert r["P_T_rel_always"] == pytest.approx(1.0, rel=1e-12), r["label"]
     assert len({r["r_com"] for r in records}) > 3  # though they sent different numbers of messages
+
+
+def test_the_environments_take_a_channel_and_widen_their_spaces_for_acks():
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    import etc_marl  # noqa: F401  (registers the environments)
+    from etc_marl.core.observation import OBS_DIM, OBS_DIM_ACK
+    from etc_marl.envs import formation_v0
+
+    sc = preset("di-formation").replace(T=0.3, channel={"kind": "bernoulli", "p_loss": 0.3, "ack": True})
+    env = gym.make("etc_marl/Formation-v0", scenario=sc)
+    assert env.observation_space.shape == (sc.N * OBS_DIM_ACK,)
+    check_env(env.unwrapped)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (sc.N * OBS_DIM_ACK,)
+    par = formation_v0.parallel_env(scenario=sc.replace(channel={"kind": "bernoulli", "p_loss": 0.3}))
+    obs, _ = par.reset(seed=0)
+    assert all(o.shape == (OBS_DIM,) for o in obs.values())
+    assert par.core.sim.per_edge  # a lossy channel without acks: layout 1, per-edge estimates
