@@ -574,7 +574,8 @@ class BatchSimulator:
 
     @property
     def q_hat(self) -> np.ndarray:
-        """q̂_i [B, N, n]: the estimate of agent i its neighbours (and i itself) hold."""
+        """q̂_i [B, N, n]: the estimate of agent i its neighbours (and i itself) hold; with per-edge estimates
+        (a lossy or delayed channel, D39) agent i's self-estimate q̂_i^i only (theirs: ``edge_estimates``)."""
         return self.X[:, :, self._cols.q_hat]
 
     @property
