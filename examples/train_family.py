@@ -3,7 +3,7 @@
     python examples/train_family.py [--only FAMILY ...] [--out runs/family] [--ship]
 
 One local triggering policy per family, trained by the family recipe (``etc-marl train-family``,
-etc_marl.learning.family_recipe; docs/DECISIONS.md D45, D46):
+etc_marl.learning.family_recipe; docs/DECISIONS.md D42, D43):
 
 * ``di-formation-family``: the lookahead teacher distilled with DAgger into an MLP (``OUT/dagger/``),
   then the evolution strategy against the periodic schedule as good on each training draw. (The same search

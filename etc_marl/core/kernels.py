@@ -12,7 +12,16 @@ Per-agent state ``X[B, N, S]`` (S = 4n + 2p) as laid out in :mod:`etc_marl.core.
     q [n] | q̇ [n] | θ̄ [p] | q̂ [n] | q̂̇ [n] | θ̂ [p]
 
 where (q̂, q̂̇, θ̂) is the one estimate of agent i that all its neighbours hold (eq. 35),
-and ``theta_msg[B, N, p]`` is the θ̄ of agent i's last message. Inside a slot (D29): deliver the messages
+and ``theta_msg[B, N, p]`` is the θ̄ of agent i's last message. That sharing is exact only when every message
+reaches every neighbour at once (the paper's A6). Over a lossy or delayed channel (D38) eq. (35) no longer
+holds: (q̂, q̂̇, θ̂) of X is then agent i's self-estimate q̂_i^i alone — reset whenever i sends, whoever
+receives; it feeds i's trigger (D39) — and each receiver keeps its own estimate of each neighbour in
+``Edges.X[B, M, S]``, one row per directed edge, reset by the deliveries :mod:`etc_marl.core.channel` routes
+and integrated beside X with the same RK4 stages; the control law and Theorem 1's Σ_j term read those. The
+``*_edges`` entry points take the Edges; the others pass None, for which every per-edge step of
+:mod:`etc_marl.core.edges` compiles to nothing, so the shared path is the code it was before channels. Over
+a perfect channel the per-edge rows equal the shared estimate bit for bit (the same resets, the same
+arithmetic). Inside a slot (D29): deliver the messages
 of ``broadcast[B, N]`` (reset the estimates), integrate [t, t + Δt) with RK4 and ``substeps`` steps and the
 slot's perturbation ``d[B, N, n]`` held (D6, D13), then evaluate P, ‖ε₀‖, ḡ, s̄ and Theorem 1's sides at
 t + Δt. An episode whose state becomes non-finite or leaves ``bound`` is put back to its state at the
@@ -40,11 +49,12 @@ import math
 import numpy as np
 from numba import config, get_thread_id, njit, prange
 
+from etc_marl.core import edges as edge_ops
 from etc_marl.core import layout, vec3
 from etc_marl.core.control import adaptation_rate, control_input, sliding_terms
 from etc_marl.core.estimators import ACCURATE, accurate_estimator_rhs
 from etc_marl.core.formation import Graphs, episode_graph, formation_gradient_bar, potential_energy_episode
-from etc_marl.core.kernel_args import Agents, Episodes, Missions, Outputs, Params, Perturbations, Scratch
+from etc_marl.core.kernel_args import Agents, Edges, Episodes, Missions, Outputs, Params, Perturbations, Scratch
 from etc_marl.core.layout import LHS1, LHS2, RHS1, RHS2
 from etc_marl.core.reference import FORMATION_ONLY, agent_target3, reference3
 from etc_marl.core.triggering import trigger_sides
@@ -62,23 +72,28 @@ def _episode_agents(missions, b):
 
 
 @njit(cache=True, _nrt=False, inline="always")
-def _agent_terms(i, Xb, n, p, ref, offsets, graph, prm):
-    """Agent i's q_i, q̇_i, reference (q_i*, q̇_i*, q̈_i*) and ḡ_i, s̄_i, p̄_i, p̄̇_i (3-tuples)."""
+def _agent_terms(i, Xb, est, rows, n, p, ref, offsets, graph, prm):
+    """Agent i's q_i, q̇_i, reference (q_i*, q̇_i*, q̈_i*) and ḡ_i, s̄_i, p̄_i, p̄̇_i (3-tuples); its estimates of
+    its neighbours as formation.formation_gradient_bar reads them (est, rows None: the shared ones)."""
     qi = vec3.load(Xb, i, layout.q(n, p), n)
     qdi = vec3.load(Xb, i, layout.qd(n, p), n)
     q1s, qsd, qsdd = ref  # q̇_i* = q̇₁*, q̈_i* = q̈₁*
     qs = agent_target3(i, q1s, offsets, n)  # q_i* = q₁* + p_i − p₁
-    gb, gbd = formation_gradient_bar(i, Xb, n, p, qi, qdi, offsets, graph, prm.k0, vec3.sub(qi, qs), vec3.sub(qdi, qsd))
+    gb, gbd = formation_gradient_bar(
+        i, Xb, est, rows, n, p, qi, qdi, offsets, graph, prm.k0, vec3.sub(qi, qs), vec3.sub(qdi, qsd)
+    )
     sb, pb, pbd = sliding_terms(gb, gbd, qdi, qsd, qsdd, prm.kp)
     return qi, qdi, qs, qsd, qsdd, gb, sb, pb, pbd
 
 
 @njit(cache=True, _nrt=False)
-def _rhs(Xb, theta_msg_b, t, dX, d_b, b, q1s0, agents, graph, prm, Y):
+def _rhs(Xb, theta_msg_b, t, dX, d_b, b, q1s0, agents, graph, prm, Y, est, rows, rate_args):
     """dX[N, S] = dX/dt of episode b at time t: the closed loop and the estimators.
 
     Xb [N, S] the state, theta_msg_b [N, p] the θ̄ of each agent's last message, d_b [N, n] the slot's
-    perturbation, q1s0 [B, n] the references' starts, Y [n, p] scratch.
+    perturbation, q1s0 [B, n] the references' starts, Y [n, p] scratch. est, rows, rate_args: the per-edge
+    estimates the neighbours' terms read and (estimates, their messages' θ̄, their rates) for
+    :func:`etc_marl.core.edges.rates`; all None on the shared path (edges.stage).
     """
     N = Xb.shape[0]
     n = agents.offsets.shape[1]
@@ -91,7 +106,7 @@ def _rhs(Xb, theta_msg_b, t, dX, d_b, b, q1s0, agents, graph, prm, Y):
     QHD = layout.qd_hat(n, p)
     ref = reference3(prm.ref_mode, prm.ref_params, t, q1s0, b, n)
     for i in range(N):
-        qi, qdi, qs, qsd, qsdd, gb, sb, pb, pbd = _agent_terms(i, Xb, n, p, ref, agents.offsets, graph, prm)
+        qi, qdi, qs, qsd, qsdd, gb, sb, pb, pbd = _agent_terms(i, Xb, est, rows, n, p, ref, agents.offsets, graph, prm)
         tau = control_input(model, Xb, i, TH, qi, qdi, sb, gb, pb, pbd, prm.ks, prm.kg)
         # true dynamics: M(q) q̈ = τ + d − C(q, q̇) q̇ with the true θ (eq. 1)
         d = vec3.load(d_b, i, 0, n)
@@ -111,6 +126,7 @@ def _rhs(Xb, theta_msg_b, t, dX, d_b, b, q1s0, agents, graph, prm, Y):
         else:  # constant estimator: q̂, q̂̇, θ̂ held (D10)
             for k in range(QH, layout.state_size(n, p)):
                 dX[i, k] = 0.0
+    edge_ops.rates(rate_args, t, ref, agents, graph, prm, Y)
 
 
 @njit(cache=True, _nrt=False, inline="always")
@@ -136,8 +152,9 @@ def _project_onto_box(Xb, col, theta_min, theta_max):
 
 
 @njit(cache=True, _nrt=False)
-def _observe_episode(b, Xb, t, q1s0, agents, graph, prm, Y, out):
-    """P, ‖ε₀‖, ḡ, s̄ and Theorem 1's sides of episode b (state Xb [N, S]) at time t, into out."""
+def _observe_episode(b, Xb, est, rows, t, q1s0, agents, graph, prm, Y, out):
+    """P, ‖ε₀‖, ḡ, s̄ and Theorem 1's sides of episode b (state Xb [N, S]; per-edge estimates est, rows, or
+    None) at time t, into out."""
     N = Xb.shape[0]
     n = agents.offsets.shape[1]
     p = agents.theta_true.shape[1]
@@ -151,17 +168,37 @@ def _observe_episode(b, Xb, t, q1s0, agents, graph, prm, Y, out):
     sbar = out.sbar[b]
     sides = out.sides[b]
     for i in range(N):
-        qi, qdi, qs, qsd, qsdd, gb, sb, pb, pbd = _agent_terms(i, Xb, n, p, ref, agents.offsets, graph, prm)
+        qi, qdi, qs, qsd, qsdd, gb, sb, pb, pbd = _agent_terms(i, Xb, est, rows, n, p, ref, agents.offsets, graph, prm)
         vec3.store(gbar, i, 0, n, gb)
         vec3.store(sbar, i, 0, n, sb)
         trigger_sides(
-            i, Xb, n, p, qi, qdi, gb, sb, pb, pbd, qsd, graph, agents.theta_min, agents.theta_max, prm, Y, sides, i
+            i,
+            Xb,
+            est,
+            rows,
+            n,
+            p,
+            qi,
+            qdi,
+            gb,
+            sb,
+            pb,
+            pbd,
+            qsd,
+            graph,
+            agents.theta_min,
+            agents.theta_max,
+            prm,
+            Y,
+            sides,
+            i,
         )
 
 
 @njit(cache=True, _nrt=False)
-def _episode_slot(b, w, ep, broadcast, dist, missions, graphs, prm, scratch, out):
-    """One slot of episode b, an active one, on thread w (module docstring)."""
+def _episode_slot(b, w, ep, broadcast, dist, missions, graphs, prm, scratch, out, edges):
+    """One slot of episode b, an active one, on thread w (module docstring); edges the Edges, or None on the
+    shared path (every edges.* step then compiles to nothing)."""
     X = ep.X
     N = X.shape[1]
     if out.diverged[b]:  # a diverged episode does not move and sends nothing (D21)
@@ -194,6 +231,9 @@ def _episode_slot(b, w, ep, broadcast, dist, missions, graphs, prm, scratch, out
                 Xb[i, QH + k] = Xb[i, k]
             for k in range(p):
                 thm[i, k] = Xb[i, TH + k]
+    estages = scratch.edge_stages[w]
+    canon = scratch.edge_canon[w]
+    edge_ops.deliver(edges, b, estages, canon, graph, QH, TH, p)  # and keep their x(t₀)
     stages = scratch.stages[w]
     x0 = stages[X0]
     xt = stages[XT]
@@ -211,22 +251,30 @@ def _episode_slot(b, w, ep, broadcast, dist, missions, graphs, prm, scratch, out
     q1s0 = ep.q1s0
     for st in range(prm.substeps):
         t = t0 + st * h
-        _rhs(Xb, thm, t, k1, d_b, b, q1s0, agents, graph, prm, Y)
+        est, rows, ra = edge_ops.stage(edges, b, estages, canon, K1)
+        _rhs(Xb, thm, t, k1, d_b, b, q1s0, agents, graph, prm, Y, est, rows, ra)
         for i in range(N):
             for k in range(S):
                 xt[i, k] = Xb[i, k] + 0.5 * h * k1[i, k]
-        _rhs(xt, thm, t + 0.5 * h, k2, d_b, b, q1s0, agents, graph, prm, Y)
+        edge_ops.trial(edges, b, estages, graph, QH, 0.5 * h, K1)
+        est, rows, ra = edge_ops.trial_stage(edges, b, estages, canon, K2)
+        _rhs(xt, thm, t + 0.5 * h, k2, d_b, b, q1s0, agents, graph, prm, Y, est, rows, ra)
         for i in range(N):
             for k in range(S):
                 xt[i, k] = Xb[i, k] + 0.5 * h * k2[i, k]
-        _rhs(xt, thm, t + 0.5 * h, k3, d_b, b, q1s0, agents, graph, prm, Y)
+        edge_ops.trial(edges, b, estages, graph, QH, 0.5 * h, K2)
+        est, rows, ra = edge_ops.trial_stage(edges, b, estages, canon, K3)
+        _rhs(xt, thm, t + 0.5 * h, k3, d_b, b, q1s0, agents, graph, prm, Y, est, rows, ra)
         for i in range(N):
             for k in range(S):
                 xt[i, k] = Xb[i, k] + h * k3[i, k]
-        _rhs(xt, thm, t + h, k4, d_b, b, q1s0, agents, graph, prm, Y)
+        edge_ops.trial(edges, b, estages, graph, QH, h, K3)
+        est, rows, ra = edge_ops.trial_stage(edges, b, estages, canon, K4)
+        _rhs(xt, thm, t + h, k4, d_b, b, q1s0, agents, graph, prm, Y, est, rows, ra)
         for i in range(N):
             for k in range(S):
                 Xb[i, k] += h / 6.0 * (k1[i, k] + 2.0 * k2[i, k] + 2.0 * k3[i, k] + k4[i, k])
+        edge_ops.advance(edges, b, estages, graph, QH, h)
         if prm.projection:  # θ̄ kept in A4's box (D28)
             _project_onto_box(Xb, TH, agents.theta_min, agents.theta_max)
     bad = False
@@ -234,14 +282,18 @@ def _episode_slot(b, w, ep, broadcast, dist, missions, graphs, prm, scratch, out
         for k in range(S):
             if not (abs(Xb[i, k]) <= prm.bound):  # also catches NaN
                 bad = True
+    if edge_ops.out_of_bound(edges, b, graph, QH, prm.bound):
+        bad = True
     t_obs = t1
     if bad:
         for i in range(N):
             for k in range(S):
                 Xb[i, k] = x0[i, k]
+        edge_ops.restore(edges, b, estages, graph, QH)
         out.diverged[b] = True
         t_obs = t0
-    _observe_episode(b, Xb, t_obs, q1s0, agents, graph, prm, Y, out)
+    est, rows = edge_ops.observed(edges, b)
+    _observe_episode(b, Xb, est, rows, t_obs, q1s0, agents, graph, prm, Y, out)
     # Theorem 1's decision for the next slot, from the sides just computed (a diverged episode sends nothing)
     sides = out.sides[b]
     for i in range(N):
@@ -272,7 +324,7 @@ def slot_serial(episodes, broadcast, active, perturbations, missions, graphs, pa
         # call, whose ~30 array arguments cost ≈ 45 ns even to return at once: a batch of mixed horizons or an
         # autoreset holds many inactive episodes
         if active[b]:
-            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out)
+            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, None)
 
 
 @njit(cache=True, _nrt=False, parallel=True)
@@ -287,7 +339,7 @@ def slot_parallel(episodes, broadcast, active, perturbations, missions, graphs, 
     out = Outputs(*outputs)
     for b in prange(ep.X.shape[0]):
         if active[b]:  # as in slot_serial
-            _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out)
+            _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, None)
 
 
 @njit(cache=True, _nrt=False)
@@ -304,15 +356,72 @@ def observe(episodes, times, missions, graphs, params, scratch, outputs):
     for b in range(ep.X.shape[0]):
         agents = _episode_agents(msn, b)
         graph = episode_graph(grs, b)
-        _observe_episode(b, ep.X[b], times[b], ep.q1s0, agents, graph, prm, Y, out)
+        _observe_episode(b, ep.X[b], None, None, times[b], ep.q1s0, agents, graph, prm, Y, out)
 
 
-def empty_scratch(N: int, n: int, p: int) -> Scratch:
-    """Scratch buffers for N agents of a model with n coordinates and p parameters, one set per thread.
+# The entry points of the per-edge estimates (D38): as the three above, with the Edges (edges) last.
+@njit(cache=True, _nrt=False)
+def slot_serial_edges(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs, edges):
+    """:func:`slot_serial` with one estimate per directed edge (``edges``: the Edges as a plain tuple)."""
+    ep = Episodes(*episodes)
+    dist = Perturbations(*perturbations)
+    msn = Missions(*missions)
+    grs = Graphs(*graphs)
+    prm = Params(*params)
+    scr = Scratch(*scratch)
+    out = Outputs(*outputs)
+    edg = Edges(*edges)
+    for b in range(ep.X.shape[0]):
+        if active[b]:
+            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, edg)
+
+
+@njit(cache=True, _nrt=False, parallel=True)
+def slot_parallel_edges(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs, edges):
+    """:func:`slot_parallel` with one estimate per directed edge."""
+    ep = Episodes(*episodes)
+    dist = Perturbations(*perturbations)
+    msn = Missions(*missions)
+    grs = Graphs(*graphs)
+    prm = Params(*params)
+    scr = Scratch(*scratch)
+    out = Outputs(*outputs)
+    edg = Edges(*edges)
+    for b in prange(ep.X.shape[0]):
+        if active[b]:
+            _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, edg)
+
+
+@njit(cache=True, _nrt=False)
+def observe_edges(episodes, times, missions, graphs, params, scratch, outputs, edges):
+    """:func:`observe` with one estimate per directed edge."""
+    ep = Episodes(*episodes)
+    msn = Missions(*missions)
+    grs = Graphs(*graphs)
+    prm = Params(*params)
+    scr = Scratch(*scratch)
+    out = Outputs(*outputs)
+    edg = Edges(*edges)
+    Y = scr.Y[0]
+    for b in range(ep.X.shape[0]):
+        agents = _episode_agents(msn, b)
+        graph = episode_graph(grs, b)
+        _observe_episode(b, ep.X[b], edg.X[b], edg.rows, times[b], ep.q1s0, agents, graph, prm, Y, out)
+
+
+def empty_scratch(N: int, n: int, p: int, M: int = 1) -> Scratch:
+    """Scratch buffers for N agents of a model with n coordinates and p parameters, one set per thread; the
+    stages of M rows of per-edge estimates (1: a placeholder, on the shared path).
 
     Sized for numba's maximum number of threads (``NUMBA_NUM_THREADS``), not the current one: a later
     ``numba.set_num_threads`` can raise the current count up to that maximum, and the kernel, compiled without
     bounds checks, indexes the scratch by ``get_thread_id()``.
     """
     threads = max(1, config.NUMBA_NUM_THREADS)
-    return Scratch(stages=np.zeros((threads, N_STAGE, N, layout.state_size(n, p))), Y=np.zeros((threads, n, p)))
+    S = layout.state_size(n, p)
+    return Scratch(
+        stages=np.zeros((threads, N_STAGE, N, S)),
+        Y=np.zeros((threads, n, p)),
+        edge_stages=np.zeros((threads, N_STAGE, max(1, M), S)),
+        edge_canon=np.zeros((threads, max(1, M)), dtype=np.int64),
+    )

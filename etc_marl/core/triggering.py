@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from etc_marl.core import layout, vec3
+from etc_marl.core import edges, layout, vec3
 from etc_marl.core.layout import LHS1, LHS2, RHS1, RHS2
 from etc_marl.models import regressor3
 
@@ -37,10 +37,13 @@ def theta_bounds(theta_nominal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 @njit(cache=True, _nrt=False, inline="always")
-def trigger_sides(i, Xb, n, p, qi, qdi, gb, sb, pb, pbd, qsd, graph, theta_min, theta_max, prm, Y, out, r):
+def trigger_sides(i, Xb, est, rows, n, p, qi, qdi, gb, sb, pb, pbd, qsd, graph, theta_min, theta_max, prm, Y, out, r):
     """The four sides of Theorem 1's conditions for agent i, written to out[r, LHS1:RHS2 + 1].
 
-    Xb [N, S] is the episode's state (:mod:`etc_marl.core.layout`); qi, qdi, gb, sb, pb, pbd, qsd (q_i, q̇_i,
+    Xb [N, S] is the episode's state (:mod:`etc_marl.core.layout`): e, ė come from agent i's self-estimate
+    q̂_i^i, which it resets whenever it sends, whether or not anyone receives (D39); its estimates of its
+    neighbours are read as in formation.formation_gradient_bar (Xb when they are shared, eq. (35), est and
+    rows None; the per-edge estimates otherwise, D38). qi, qdi, gb, sb, pb, pbd, qsd (q_i, q̇_i,
     ḡ_i, s̄_i, p̄_i, p̄̇_i, q̇_i*) are 3-tuples; graph the episode's Graph (its k_ij and α_M); theta_min/max [p]
     A4's box; prm the kernel's Params (gains, η, η₂); Y [n, p] scratch.
     """
@@ -57,8 +60,9 @@ def trigger_sides(i, Xb, n, p, qi, qdi, gb, sb, pb, pbd, qsd, graph, theta_min, 
     dv = vec3.sub(qdi, qsd)
     # Σ_j k_ji (‖q̂̇_j^i‖ + η₂)²: agent i's estimates of its neighbours' velocities (K symmetric)
     sk = 0.0
+    src = edges.estimates(est, Xb)
     for e_ in range(nbr_ptr[i], nbr_ptr[i + 1]):
-        a = vec3.norm(vec3.load(Xb, nbr_idx[e_], QHD, n)) + eta2
+        a = vec3.norm(vec3.load(src, edges.neighbour_row(rows, e_, nbr_idx[e_]), QHD, n)) + eta2
         sk += nbr_w[e_] * a * a
     # w = ‖ |Y_i| Δθ_i,max ‖ with Y_i = Y(q_i, q̇_i, p̄̇_i, p̄_i) (eq. 30)
     regressor3(prm.model, qi, qdi, pbd, pb, Y)
