@@ -689,9 +689,27 @@ def test_shipped_sidecars_match_the_presets():
     checked = 0
     for path in files:
         meta = json.loads(path.read_text())
+        if "family" in meta:  # a family policy: test_shipped_family_policies_are_found_for_their_family
+            continue
         embedded = meta.get("scenario") or meta.get("config", {}).get("scenario")
         if not embedded:
             continue
         assert embedded == preset(embedded["name"]).replace(T=embedded["T"]).to_dict(), path.name
         checked += 1
     assert checked >= 10
+
+
+def test_shipped_family_policies_are_found_for_their_family():
+    """Each shipped family policy is picked for the built-in family it was trained on, and for no other."""
+    from etc_marl.baselines.shipped import HERE, select_shipped_family
+    from etc_marl.scenario.families import FAMILIES, family
+
+    shipped = {p.stem: json.loads(p.read_text())["scenario"] for p in HERE.glob("*.json")}
+    shipped = {k: v for k, v in shipped.items() if isinstance(v, str)}
+    assert {"di-formation-family-local", "ss-formation-family-local", "ss-gusts-local"} <= set(shipped)
+    for name in FAMILIES:
+        picked = {p.stem for p in select_shipped_family(family(name).to_dict())}
+        assert picked == {k for k, fam in shipped.items() if fam == name}, name
+    changed = family("di-formation-family").to_dict()
+    changed["T"] = {"choice": [3.0, 5.0]}  # another family: the shipped policy is not offered for it
+    assert select_shipped_family(changed) == []
