@@ -194,6 +194,27 @@ def export_student(layers, path: str | Path, meta: dict) -> Path:
     return path
 
 
+def log_progress(out: Path, row: dict, log: Callable[[str], None] | None) -> None:
+    """Append one iteration's (or generation's) summary to ``out/progress.jsonl`` and show it."""
+    with open(out / "progress.jsonl", "a") as fh:
+        fh.write(json.dumps(row) + "\n")
+    if log:
+        log(json.dumps(row))
+
+
+def student_meta(fam, knob: float, seed: int, recipe: str) -> dict:
+    """The sidecar fields every family student carries (LearnedPolicy's, and the family it was trained on)."""
+    return {
+        "obs_normalization": "symlog",
+        "lam": knob,
+        "eta_max": 0.0,
+        "scenario": fam.name,
+        "family": fam.to_dict(),
+        "seed": seed,
+        "recipe": recipe,
+    }
+
+
 def distil(
     family_spec,
     out: str | Path,
@@ -249,17 +270,9 @@ def distil(
             "agent_steps": total_steps,
             "wall_s": round(time.perf_counter() - t0, 1),
         }
-        with open(out / "progress.jsonl", "a") as fh:
-            fh.write(json.dumps(row) + "\n")
-        if log:
-            log(json.dumps(row))
+        log_progress(out, row, log)
     meta = {
-        "obs_normalization": "symlog",
-        "lam": cfg.kappa,  # the table's knob: the teacher's κ the student imitates
-        "eta_max": 0.0,
-        "scenario": fam.name,
-        "seed": cfg.seed,
-        "recipe": "dagger",
+        **student_meta(fam, cfg.kappa, cfg.seed, "dagger"),  # the table's knob: the teacher's κ it imitates
         "teacher": {"kappa": cfg.kappa, "horizon": cfg.horizon, "continuation": cfg.continuation},
         "dagger": asdict(cfg),
         "agent_steps": total_steps,

@@ -41,7 +41,7 @@ from etc_marl.core.metrics import p_tail
 from etc_marl.core.observation import OBS_DIM, local_observations
 from etc_marl.core.simulator import BatchSimulator
 from etc_marl.envs.spaces import clip_observations
-from etc_marl.learning.dagger import export_student
+from etc_marl.learning.dagger import export_student, log_progress, student_meta
 from etc_marl.scenario import Scenario
 from etc_marl.util.atomic import atomic_write
 
@@ -340,18 +340,9 @@ def evolve(
                 best_cost, best_w = vc, w.copy()
         state = {"w": w, "m": m, "v": v, "gen": g + 1, "best_w": best_w, "best_cost": best_cost, "steps": steps}
         atomic_write(state_file, lambda fh, state=state: np.savez(fh, **state))
-        with open(out / "progress.jsonl", "a") as fh:
-            fh.write(json.dumps(row) + "\n")
-        if log:
-            log(json.dumps(row))
+        log_progress(out, row, log)
     meta = {
-        "obs_normalization": "symlog",
-        "lam": cfg.alpha if not periodic else 0.0,  # the table's knob: the objective's α
-        "eta_max": 0.0,
-        "scenario": fam.name,
-        "family": fam.to_dict(),
-        "seed": cfg.seed,
-        "recipe": "evolution",
+        **student_meta(fam, cfg.alpha if not periodic else 0.0, cfg.seed, "evolution"),  # knob: the objective's α
         "evolution": asdict(cfg),
         "validation_cost": best_cost,
         "agent_steps": steps,
