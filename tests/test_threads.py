@@ -2,6 +2,7 @@
 layer, a thread count the user sets, torch's count left alone. numba's threading layer and torch's thread count
 are process-global, so each check runs in a fresh interpreter."""
 
+import importlib.util
 import json
 import os
 import subprocess
@@ -16,19 +17,26 @@ from etc_marl import BatchSimulator
 from etc_marl.core import threads
 
 ROOT = str(Path(etc_marl.__file__).resolve().parents[1])
+#: torch is in the rl extra: without it the probes check numba's side only, and report torch as None
+HAVE_TORCH = importlib.util.find_spec("torch") is not None
+TORCH1 = 1 if HAVE_TORCH else None  # torch's thread count the probes expect: the one they set
 
 # the probe: torch set to one thread (and asked, which initialises its OpenMP state) before etc_marl is imported
 PRELUDE = """
 import json, sys
-import torch
-torch.set_num_threads(1)
-assert torch.get_num_threads() == 1
+try:
+    import torch
+except ImportError:  # the rl extra is not installed
+    torch = None
+if torch is not None:
+    torch.set_num_threads(1)
+    assert torch.get_num_threads() == 1
 from numba.np.ufunc import parallel as numba_parallel
 import numpy as np
 import etc_marl
 from etc_marl import BatchSimulator
 def report(**kw):
-    kw.update(torch=torch.get_num_threads(), layer=bool(numba_parallel._is_initialized))
+    kw.update(torch=None if torch is None else torch.get_num_threads(), layer=bool(numba_parallel._is_initialized))
     print(json.dumps(kw))
 """
 
@@ -55,7 +63,7 @@ for _ in range(5):
 report()
 """
     )
-    assert r == {"torch": 1, "layer": False}
+    assert r == {"torch": TORCH1, "layer": False}
 
 
 def test_a_small_batch_runs_serially_without_numba_threads():
@@ -72,9 +80,10 @@ local_observations(sim)
 report(parallel=sim.parallel)
 """
     )
-    assert r == {"parallel": False, "torch": 1, "layer": False}
+    assert r == {"parallel": False, "torch": TORCH1, "layer": False}
 
 
+@pytest.mark.skipif(not HAVE_TORCH, reason="torch's thread count needs torch (the rl extra)")
 def test_the_threaded_kernel_leaves_torchs_thread_count_alone():
     r = _run(
         """
@@ -86,7 +95,7 @@ local_observations(sim)
 report(parallel=sim.parallel)
 """
     )
-    assert r == {"parallel": True, "torch": 1, "layer": True}
+    assert r == {"parallel": True, "torch": TORCH1, "layer": True}
 
 
 @pytest.mark.parametrize("how", ["call", "env"])
@@ -103,7 +112,7 @@ report(parallel=sim.parallel, n=etc_marl.get_num_threads())
 """,
         **env,
     )
-    assert r == {"parallel": False, "n": 1, "torch": 1, "layer": False}
+    assert r == {"parallel": False, "n": 1, "torch": TORCH1, "layer": False}
 
 
 def test_set_num_threads_is_honoured_for_the_call_and_numbas_own_count_restored():
@@ -121,7 +130,7 @@ threads.run_threaded(probe)
 report(seen=seen, after=numba.get_num_threads())
 """
     )
-    assert r == {"seen": [2, 1, 2], "after": 2, "torch": 1, "layer": True}
+    assert r == {"seen": [2, 1, 2], "after": 2, "torch": TORCH1, "layer": True}
 
 
 def test_the_environment_variable_sets_the_count():
