@@ -104,8 +104,10 @@ class LearnedPolicy(BasePolicy):
         self._rng = np.random.default_rng(seed)
 
     @property
-    def knob(self) -> float:
-        return self.lam
+    def knob(self) -> float | None:
+        """λ, the reward weight it was trained with; None for a family student (its sidecar's ``knob``: null),
+        which was trained against the baselines themselves and has no such weight (D43)."""
+        return self.meta.get("knob", self.lam)
 
     def reset(self, num_episodes: int, scenario: Scenario, seed: int | None = None) -> None:
         if self.ack and not scenario.channel.ack:

@@ -207,6 +207,7 @@ def student_meta(fam, knob: float, seed: int, recipe: str) -> dict:
     return {
         "obs_normalization": "symlog",
         "lam": knob,
+        "knob": None,  # no λ: the comparison's tables name the policy by its file instead
         "eta_max": 0.0,
         "scenario": fam.name,
         "family": fam.to_dict(),
