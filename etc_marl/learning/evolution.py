@@ -2,24 +2,30 @@
 
 The comparison judges a trigger draw by draw, on quantities that span decades across missions: messages,
 P(q,T) and P_tail, each relative to always-broadcast on the same draw (D34). PPO's per-slot reward cannot
-say that; an episodic, scale-free objective can. For a policy with parameters w, over a set of draws d,
+say that; an episodic, scale-free objective can. Two objectives, each a mean over a generation's draws d:
 
-    C(w) = mean_d [ log(m_d / m_d^always) + α · ( log(P_T,d / P_T,d^always) + log(P_tail,d / P_tail,d^always) ) ]
+* ``"periodic"`` (the default, the family recipe's, D43): log(m_d / the messages the periodic schedule as good
+  on draw d needs) — P(q,T) and P_tail within 2 %, interpolated log-log over never, the family's periods and
+  always, run once for a fixed pool of training draws (``periodic_fronts``); with ``max_error`` a penalty
+  holds the policy at P ≤ max_error × always's on each draw;
+* ``"tradeoff"``: log(m_d / m_d^always) + α · (log(P_T,d / P_T,d^always) + log(P_tail,d / P_tail,d^always)),
+  α setting the point of the front (larger α buys lower P with more messages).
 
-(m the messages sent). α sets the trade-off, the point of the front the policy lands on: larger α buys
-lower P with more messages. C is minimised with the antithetic evolution strategy of Salimans et al.,
+(m the messages sent.) The objective is minimised with the antithetic evolution strategy of Salimans et al.,
 "Evolution strategies as a scalable alternative to reinforcement learning" (2017): 2·population copies
-w ± σε_k per generation, centred-rank fitness shaping, Adam on the estimated gradient. Every generation
-meets fresh training draws (so the policy is pushed to work on the family, not on a few missions), and
-all copies of one generation meet the same draws and seeds (common random numbers).
+w ± σε_k per generation beside w itself, centred-rank fitness shaping, Adam on the estimated gradient. Each
+generation meets other training draws (a sample of the pool, or fresh draws for "tradeoff"), so the policy
+is pushed to work on the family, not on a few missions, and all copies of one generation meet the same
+draws and seeds (common random numbers).
 
 The policy is an MLP on agent i's local observation (:mod:`etc_marl.core.observation`) with one logit,
 exported in the format of :class:`etc_marl.baselines.learned.LearnedPolicy` (broadcast mode): it runs on
 any team size, graph and horizon, without torch. Candidates are evaluated batched: episode b of the
 simulator runs copy c's parameters on draw d, every copy and draw of one team size in one simulator (D32).
 
-Seeds: generation g draws from ``family.draw(EVOLUTION_SEED + 100 000·seed + k)`` (3 000 000 + …); model selection uses
-the fixed validation draws 900 000 + k (never the comparison's held-out 5 000 000 + k, D34). A run
+Seeds: the pool is ``family.draw(EVOLUTION_SEED + 100 000·seed + k)``, k < pool (3 000 000 + …; "tradeoff"
+draws k = g·draws + j afresh); model selection uses the fixed validation draws 900 000 + k (never the
+comparison's held-out 5 000 000 + k, D34). A run
 writes ``progress.jsonl`` (one line a generation) and ``state.npz`` (parameters, Adam moments, best so far)
 as it goes, and resumes from them.
 """
