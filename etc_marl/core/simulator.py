@@ -837,25 +837,25 @@ class BatchSimulator:
         else:
             perturbations = self._k_unperturbed
         if self._per_edge:
-            self._advance_edges(bc, active, perturbations)
-        else:
-            self._kernel(
-                self._k_episodes,
-                bc,
-                active,
-                perturbations,
-                self._k_missions,
-                self._k_graphs,
-                self._k_params,
-                self._k_scratch,
-                self._k_outputs,
-            )
+            self._route(bc, active)
+        self._kernel(
+            self._k_episodes,
+            bc,
+            active,
+            perturbations,
+            self._k_missions,
+            self._k_graphs,
+            self._k_params,
+            self._k_scratch,
+            self._k_outputs,
+            *((self._k_edges,) if self._per_edge else ()),  # the *_edges entry points take the Edges last
+        )
         return StepResult(
             float(self.slots.max() * self.dt), self.P, self.eps0, self.delivered.sum(axis=1), self.diverged
         )
 
-    def _advance_edges(self, bc: np.ndarray, active: np.ndarray, perturbations: tuple) -> None:
-        """The slot with per-edge estimates (D38): the channel routes its messages (D37), then the kernel runs."""
+    def _route(self, bc: np.ndarray, active: np.ndarray) -> None:
+        """Per-edge estimates (D38): the channel routes the slot's messages (D37) before the kernel runs."""
         ch.route(
             self._d_keys,
             self.slots,
@@ -870,18 +870,6 @@ class BatchSimulator:
             self._arrive,
             self._content,
             self._version,
-        )
-        self._kernel(
-            self._k_episodes,
-            bc,
-            active,
-            perturbations,
-            self._k_missions,
-            self._k_graphs,
-            self._k_params,
-            self._k_scratch,
-            self._k_outputs,
-            self._k_edges,
         )
 
     # -- branching: a lookahead from the episodes' current state ----------------------------------------
