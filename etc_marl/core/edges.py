@@ -21,6 +21,7 @@ from numba.extending import overload
 from etc_marl.core import layout, vec3
 from etc_marl.core.estimators import ACCURATE, accurate_estimator_rhs
 from etc_marl.core.reference import agent_target3
+from etc_marl.models import n_dim, n_params
 
 # the stages, as kernels.X0 … K4
 _X0, _XT = 0, 1
@@ -127,25 +128,27 @@ def _trial_stage(edges, b, estages, canon, k):
     )
 
 
-def rates(rate_args, t, ref, agents, graph, prm, Y):
+def rates(rate_args, t, ref, agents, graph, prm, Y, model):
     """The per-edge estimates' rates into rate_args[2] [M, S] (receiver i's estimate of sender j runs the
     estimator j's self-estimate runs, on its own copy, from the θ̄ of the last message it received); nothing
     on the shared path."""
 
 
 @overload(rates, inline="always")
-def _rates(rate_args, t, ref, agents, graph, prm, Y):
+def _rates(rate_args, t, ref, agents, graph, prm, Y, model):
     if _none(rate_args):
-        return lambda rate_args, t, ref, agents, graph, prm, Y: None
-    return lambda rate_args, t, ref, agents, graph, prm, Y: _edge_rhs(rate_args, ref, agents, graph, prm, Y)
+        return lambda rate_args, t, ref, agents, graph, prm, Y, model: None
+    return lambda rate_args, t, ref, agents, graph, prm, Y, model: _edge_rhs(
+        rate_args, ref, agents, graph, prm, Y, model
+    )
 
 
 @njit(cache=True, _nrt=False)
-def _edge_rhs(rate_args, ref, agents, graph, prm, Y):
+def _edge_rhs(rate_args, ref, agents, graph, prm, Y, model):
     XE, thm_e, dXE, canon = rate_args
     N = agents.offsets.shape[0]
-    n = agents.offsets.shape[1]
-    p = agents.theta_true.shape[1]
+    n = n_dim(model, agents.offsets.shape[1])
+    p = n_params(model, agents.theta_true.shape[1])
     QH = layout.q_hat(n, p)
     QHD = layout.qd_hat(n, p)
     q1s, qsd, qsdd = ref
@@ -160,7 +163,7 @@ def _edge_rhs(rate_args, ref, agents, graph, prm, Y):
                 qh = vec3.load(XE, e, QH, n)
                 qhd = vec3.load(XE, e, QHD, n)
                 vec3.store(dXE, e, QH, n, qhd)
-                accurate_estimator_rhs(e, XE, n, p, thm_e, qh, qhd, qs, qsd, qsdd, prm, Y, dXE)
+                accurate_estimator_rhs(model, e, XE, n, p, thm_e, qh, qhd, qs, qsd, qsdd, prm, Y, dXE)
             else:  # constant estimator: held (D10)
                 for k in range(QH, layout.state_size(n, p)):
                     dXE[e, k] = 0.0

@@ -22,16 +22,17 @@ ESTIMATOR_ID = {"constant": CONSTANT, "accurate": ACCURATE}
 
 
 @njit(cache=True, _nrt=False, inline="always")
-def accurate_estimator_rhs(i, Xb, n, p, theta_msg, qh, qhd, qs, qsd, qsdd, prm, Y, dX):
+def accurate_estimator_rhs(model, i, Xb, n, p, theta_msg, qh, qhd, qs, qsd, qsdd, prm, Y, dX):
     """Accurate estimator of agent i: writes q̂̈_i and θ̂̇_i to dX[i] at their columns (layout).
 
     As printed, the estimator's model M̂, Ĉ is built from θ̄_i(t_{i,k}) — the θ̄ of the last message,
     ``theta_msg[i]`` [N, p] (eq. (24), D14) — while τ̂'s compensation term Y θ̂ uses the adapted θ̂
     read from Xb [N, S] (eq. 25). Both are equal when adaptation is off (γ = 0, the
     default). qh, qhd (q̂_i, q̂̇_i) and qs, qsd, qsdd (q_i*, q̇*, q̈*) are 3-tuples; prm the kernel's Params;
-    Y [n, p] scratch. With k₀ = 0 (formation only) q̇* = q̈* = 0 and m̂ = 0, as the paper states.
+    Y [n, p] scratch; model the model id (an integer literal in a model-specialised kernel). With k₀ = 0
+    (formation only) q̇* = q̈* = 0 and m̂ = 0, as the paper states.
     """
-    model, kp, kg, ks, k0, gamma = prm.model, prm.kp, prm.kg, prm.ks, prm.k0, prm.gamma
+    kp, kg, ks, k0, gamma = prm.kp, prm.kg, prm.ks, prm.k0, prm.gamma
     QHD = layout.qd_hat(n, p)
     THH = layout.theta_hat(n, p)
     c = kp * k0

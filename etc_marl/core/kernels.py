@@ -58,7 +58,7 @@ from etc_marl.core.kernel_args import Agents, Edges, Episodes, Missions, Outputs
 from etc_marl.core.layout import LHS1, LHS2, RHS1, RHS2
 from etc_marl.core.reference import FORMATION_ONLY, agent_target3, reference3
 from etc_marl.core.triggering import trigger_sides
-from etc_marl.models import coriolis_mul, mass_div
+from etc_marl.models import DI, coriolis_mul, mass_div, n_dim, n_params
 
 # the stages of a thread's RK4 scratch, Scratch.stages[w, N_STAGE, N, S]
 X0, XT, K1, K2, K3, K4 = range(6)  # x(t₀) (restored on divergence), the trial state, k₁ … k₄
@@ -87,18 +87,18 @@ def _agent_terms(i, Xb, est, rows, n, p, ref, offsets, graph, prm):
 
 
 @njit(cache=True, _nrt=False)
-def _rhs(Xb, theta_msg_b, t, dX, d_b, b, q1s0, agents, graph, prm, Y, est, rows, rate_args):
+def _rhs(Xb, theta_msg_b, t, dX, d_b, b, q1s0, agents, graph, prm, Y, est, rows, rate_args, model):
     """dX[N, S] = dX/dt of episode b at time t: the closed loop and the estimators.
 
     Xb [N, S] the state, theta_msg_b [N, p] the θ̄ of each agent's last message, d_b [N, n] the slot's
     perturbation, q1s0 [B, n] the references' starts, Y [n, p] scratch. est, rows, rate_args: the per-edge
     estimates the neighbours' terms read and (estimates, their messages' θ̄, their rates) for
-    :func:`etc_marl.core.edges.rates`; all None on the shared path (edges.stage).
+    :func:`etc_marl.core.edges.rates`; all None on the shared path (edges.stage). model: the model id, an
+    integer literal in a model-specialised kernel (n and p are then compile-time constants).
     """
     N = Xb.shape[0]
-    n = agents.offsets.shape[1]
-    p = agents.theta_true.shape[1]
-    model = prm.model
+    n = n_dim(model, agents.offsets.shape[1])
+    p = n_params(model, agents.theta_true.shape[1])
     Q = layout.q(n, p)
     QD = layout.qd(n, p)
     TH = layout.theta_bar(n, p)
@@ -122,11 +122,11 @@ def _rhs(Xb, theta_msg_b, t, dX, d_b, b, q1s0, agents, graph, prm, Y, est, rows,
             qh = vec3.load(Xb, i, QH, n)
             qhd = vec3.load(Xb, i, QHD, n)
             vec3.store(dX, i, QH, n, qhd)
-            accurate_estimator_rhs(i, Xb, n, p, theta_msg_b, qh, qhd, qs, qsd, qsdd, prm, Y, dX)
+            accurate_estimator_rhs(model, i, Xb, n, p, theta_msg_b, qh, qhd, qs, qsd, qsdd, prm, Y, dX)
         else:  # constant estimator: q̂, q̂̇, θ̂ held (D10)
             for k in range(QH, layout.state_size(n, p)):
                 dX[i, k] = 0.0
-    edge_ops.rates(rate_args, t, ref, agents, graph, prm, Y)
+    edge_ops.rates(rate_args, t, ref, agents, graph, prm, Y, model)
 
 
 @njit(cache=True, _nrt=False, inline="always")
@@ -152,12 +152,12 @@ def _project_onto_box(Xb, col, theta_min, theta_max):
 
 
 @njit(cache=True, _nrt=False)
-def _observe_episode(b, Xb, est, rows, t, q1s0, agents, graph, prm, Y, out):
+def _observe_episode(b, Xb, est, rows, t, q1s0, agents, graph, prm, Y, out, model):
     """P, ‖ε₀‖, ḡ, s̄ and Theorem 1's sides of episode b (state Xb [N, S]; per-edge estimates est, rows, or
-    None) at time t, into out."""
+    None) at time t, into out; model the model id (as _rhs)."""
     N = Xb.shape[0]
-    n = agents.offsets.shape[1]
-    p = agents.theta_true.shape[1]
+    n = n_dim(model, agents.offsets.shape[1])
+    p = n_params(model, agents.theta_true.shape[1])
     ref = reference3(prm.ref_mode, prm.ref_params, t, q1s0, b, n)
     out.P[b] = potential_energy_episode(Xb[:, layout.q(n, p) : layout.qd(n, p)], agents.offsets, graph)
     e0 = 0.0
@@ -172,6 +172,7 @@ def _observe_episode(b, Xb, est, rows, t, q1s0, agents, graph, prm, Y, out):
         vec3.store(gbar, i, 0, n, gb)
         vec3.store(sbar, i, 0, n, sb)
         trigger_sides(
+            model,
             i,
             Xb,
             est,
@@ -196,9 +197,9 @@ def _observe_episode(b, Xb, est, rows, t, q1s0, agents, graph, prm, Y, out):
 
 
 @njit(cache=True, _nrt=False)
-def _episode_slot(b, w, ep, broadcast, dist, missions, graphs, prm, scratch, out, edges):
+def _episode_slot(b, w, ep, broadcast, dist, missions, graphs, prm, scratch, out, edges, model):
     """One slot of episode b, an active one, on thread w (module docstring); edges the Edges, or None on the
-    shared path (every edges.* step then compiles to nothing)."""
+    shared path (every edges.* step then compiles to nothing); model the model id (as _rhs)."""
     X = ep.X
     N = X.shape[1]
     if out.diverged[b]:  # a diverged episode does not move and sends nothing (D21)
@@ -210,8 +211,8 @@ def _episode_slot(b, w, ep, broadcast, dist, missions, graphs, prm, scratch, out
     agents = _episode_agents(missions, b)
     graph = episode_graph(graphs, b)
     S = X.shape[2]
-    n = agents.offsets.shape[1]
-    p = agents.theta_true.shape[1]
+    n = n_dim(model, agents.offsets.shape[1])
+    p = n_params(model, agents.theta_true.shape[1])
     slot = ep.slots[b]
     t0 = slot * prm.dt
     t1 = (slot + 1) * prm.dt
@@ -252,25 +253,25 @@ def _episode_slot(b, w, ep, broadcast, dist, missions, graphs, prm, scratch, out
     for st in range(prm.substeps):
         t = t0 + st * h
         est, rows, ra = edge_ops.stage(edges, b, estages, canon, K1)
-        _rhs(Xb, thm, t, k1, d_b, b, q1s0, agents, graph, prm, Y, est, rows, ra)
+        _rhs(Xb, thm, t, k1, d_b, b, q1s0, agents, graph, prm, Y, est, rows, ra, model)
         for i in range(N):
             for k in range(S):
                 xt[i, k] = Xb[i, k] + 0.5 * h * k1[i, k]
         edge_ops.trial(edges, b, estages, graph, QH, 0.5 * h, K1)
         est, rows, ra = edge_ops.trial_stage(edges, b, estages, canon, K2)
-        _rhs(xt, thm, t + 0.5 * h, k2, d_b, b, q1s0, agents, graph, prm, Y, est, rows, ra)
+        _rhs(xt, thm, t + 0.5 * h, k2, d_b, b, q1s0, agents, graph, prm, Y, est, rows, ra, model)
         for i in range(N):
             for k in range(S):
                 xt[i, k] = Xb[i, k] + 0.5 * h * k2[i, k]
         edge_ops.trial(edges, b, estages, graph, QH, 0.5 * h, K2)
         est, rows, ra = edge_ops.trial_stage(edges, b, estages, canon, K3)
-        _rhs(xt, thm, t + 0.5 * h, k3, d_b, b, q1s0, agents, graph, prm, Y, est, rows, ra)
+        _rhs(xt, thm, t + 0.5 * h, k3, d_b, b, q1s0, agents, graph, prm, Y, est, rows, ra, model)
         for i in range(N):
             for k in range(S):
                 xt[i, k] = Xb[i, k] + h * k3[i, k]
         edge_ops.trial(edges, b, estages, graph, QH, h, K3)
         est, rows, ra = edge_ops.trial_stage(edges, b, estages, canon, K4)
-        _rhs(xt, thm, t + h, k4, d_b, b, q1s0, agents, graph, prm, Y, est, rows, ra)
+        _rhs(xt, thm, t + h, k4, d_b, b, q1s0, agents, graph, prm, Y, est, rows, ra, model)
         for i in range(N):
             for k in range(S):
                 Xb[i, k] += h / 6.0 * (k1[i, k] + 2.0 * k2[i, k] + 2.0 * k3[i, k] + k4[i, k])
@@ -293,7 +294,7 @@ def _episode_slot(b, w, ep, broadcast, dist, missions, graphs, prm, scratch, out
         out.diverged[b] = True
         t_obs = t0
     est, rows = edge_ops.observed(edges, b)
-    _observe_episode(b, Xb, est, rows, t_obs, q1s0, agents, graph, prm, Y, out)
+    _observe_episode(b, Xb, est, rows, t_obs, q1s0, agents, graph, prm, Y, out, model)
     # Theorem 1's decision for the next slot, from the sides just computed (a diverged episode sends nothing)
     sides = out.sides[b]
     for i in range(N):
@@ -324,7 +325,7 @@ def slot_serial(episodes, broadcast, active, perturbations, missions, graphs, pa
         # call, whose ~30 array arguments cost ≈ 45 ns even to return at once: a batch of mixed horizons or an
         # autoreset holds many inactive episodes
         if active[b]:
-            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, None)
+            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, None, prm.model)
 
 
 @njit(cache=True, _nrt=False, parallel=True)
@@ -339,7 +340,7 @@ def slot_parallel(episodes, broadcast, active, perturbations, missions, graphs, 
     out = Outputs(*outputs)
     for b in prange(ep.X.shape[0]):
         if active[b]:  # as in slot_serial
-            _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, None)
+            _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, None, prm.model)
 
 
 @njit(cache=True, _nrt=False)
@@ -356,7 +357,7 @@ def observe(episodes, times, missions, graphs, params, scratch, outputs):
     for b in range(ep.X.shape[0]):
         agents = _episode_agents(msn, b)
         graph = episode_graph(grs, b)
-        _observe_episode(b, ep.X[b], None, None, times[b], ep.q1s0, agents, graph, prm, Y, out)
+        _observe_episode(b, ep.X[b], None, None, times[b], ep.q1s0, agents, graph, prm, Y, out, prm.model)
 
 
 # The entry points of the per-edge estimates (D38): as the three above, with the Edges (edges) last.
@@ -373,7 +374,7 @@ def slot_serial_edges(episodes, broadcast, active, perturbations, missions, grap
     edg = Edges(*edges)
     for b in range(ep.X.shape[0]):
         if active[b]:
-            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, edg)
+            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, edg, prm.model)
 
 
 @njit(cache=True, _nrt=False, parallel=True)
@@ -389,7 +390,7 @@ def slot_parallel_edges(episodes, broadcast, active, perturbations, missions, gr
     edg = Edges(*edges)
     for b in prange(ep.X.shape[0]):
         if active[b]:
-            _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, edg)
+            _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, edg, prm.model)
 
 
 @njit(cache=True, _nrt=False)
@@ -406,7 +407,124 @@ def observe_edges(episodes, times, missions, graphs, params, scratch, outputs, e
     for b in range(ep.X.shape[0]):
         agents = _episode_agents(msn, b)
         graph = episode_graph(grs, b)
-        _observe_episode(b, ep.X[b], edg.X[b], edg.rows, times[b], ep.q1s0, agents, graph, prm, Y, out)
+        _observe_episode(b, ep.X[b], edg.X[b], edg.rows, times[b], ep.q1s0, agents, graph, prm, Y, out, prm.model)
+
+
+# The double integrator's own entry points: as the six above with the model fixed at compile time (the integer
+# literal DI), so that the ship's formulas are never compiled into them and n = p = 2 are constants (the
+# 3-tuples' third components and the `if n == 3` branches fold away). The same arithmetic, so the same bits; a
+# DI-only run (the README's main job) compiles half the code. for_model picks them.
+@njit(cache=True, _nrt=False)
+def slot_serial_di(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs):
+    """:func:`slot_serial` for the double integrator (params' model must be DI)."""
+    ep = Episodes(*episodes)
+    dist = Perturbations(*perturbations)
+    msn = Missions(*missions)
+    grs = Graphs(*graphs)
+    prm = Params(*params)
+    scr = Scratch(*scratch)
+    out = Outputs(*outputs)
+    for b in range(ep.X.shape[0]):
+        if active[b]:
+            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, None, DI)
+
+
+@njit(cache=True, _nrt=False, parallel=True)
+def slot_parallel_di(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs):
+    """:func:`slot_parallel` for the double integrator."""
+    ep = Episodes(*episodes)
+    dist = Perturbations(*perturbations)
+    msn = Missions(*missions)
+    grs = Graphs(*graphs)
+    prm = Params(*params)
+    scr = Scratch(*scratch)
+    out = Outputs(*outputs)
+    for b in prange(ep.X.shape[0]):
+        if active[b]:
+            _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, None, DI)
+
+
+@njit(cache=True, _nrt=False)
+def observe_di(episodes, times, missions, graphs, params, scratch, outputs):
+    """:func:`observe` for the double integrator."""
+    ep = Episodes(*episodes)
+    msn = Missions(*missions)
+    grs = Graphs(*graphs)
+    prm = Params(*params)
+    scr = Scratch(*scratch)
+    out = Outputs(*outputs)
+    Y = scr.Y[0]
+    for b in range(ep.X.shape[0]):
+        agents = _episode_agents(msn, b)
+        graph = episode_graph(grs, b)
+        _observe_episode(b, ep.X[b], None, None, times[b], ep.q1s0, agents, graph, prm, Y, out, DI)
+
+
+@njit(cache=True, _nrt=False)
+def slot_serial_edges_di(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs, edges):
+    """:func:`slot_serial_edges` for the double integrator."""
+    ep = Episodes(*episodes)
+    dist = Perturbations(*perturbations)
+    msn = Missions(*missions)
+    grs = Graphs(*graphs)
+    prm = Params(*params)
+    scr = Scratch(*scratch)
+    out = Outputs(*outputs)
+    edg = Edges(*edges)
+    for b in range(ep.X.shape[0]):
+        if active[b]:
+            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, edg, DI)
+
+
+@njit(cache=True, _nrt=False, parallel=True)
+def slot_parallel_edges_di(
+    episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs, edges
+):
+    """:func:`slot_parallel_edges` for the double integrator."""
+    ep = Episodes(*episodes)
+    dist = Perturbations(*perturbations)
+    msn = Missions(*missions)
+    grs = Graphs(*graphs)
+    prm = Params(*params)
+    scr = Scratch(*scratch)
+    out = Outputs(*outputs)
+    edg = Edges(*edges)
+    for b in prange(ep.X.shape[0]):
+        if active[b]:
+            _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, edg, DI)
+
+
+@njit(cache=True, _nrt=False)
+def observe_edges_di(episodes, times, missions, graphs, params, scratch, outputs, edges):
+    """:func:`observe_edges` for the double integrator."""
+    ep = Episodes(*episodes)
+    msn = Missions(*missions)
+    grs = Graphs(*graphs)
+    prm = Params(*params)
+    scr = Scratch(*scratch)
+    out = Outputs(*outputs)
+    edg = Edges(*edges)
+    Y = scr.Y[0]
+    for b in range(ep.X.shape[0]):
+        agents = _episode_agents(msn, b)
+        graph = episode_graph(grs, b)
+        _observe_episode(b, ep.X[b], edg.X[b], edg.rows, times[b], ep.q1s0, agents, graph, prm, Y, out, DI)
+
+
+_DI_KERNELS = {
+    slot_serial: slot_serial_di,
+    slot_parallel: slot_parallel_di,
+    observe: observe_di,
+    slot_serial_edges: slot_serial_edges_di,
+    slot_parallel_edges: slot_parallel_edges_di,
+    observe_edges: observe_edges_di,
+}
+
+
+def for_model(kernel, model: int):
+    """The entry point to call for a batch of model id ``model``: the DI's own one (compiled for it alone) for
+    the double integrator, else ``kernel`` (the generic one, which branches on Params.model at run time)."""
+    return _DI_KERNELS[kernel] if model == DI else kernel
 
 
 def empty_scratch(N: int, n: int, p: int, M: int = 1) -> Scratch:

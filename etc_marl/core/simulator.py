@@ -265,7 +265,12 @@ class BatchSimulator:
         )
         self.parallel = threads.use_threaded(B) if parallel is None else bool(parallel)
         # the threaded kernel runs with etc_marl.set_num_threads' count and leaves torch's alone (core.threads)
-        self._kernel = functools.partial(threads.run_threaded, kn.slot_parallel) if self.parallel else kn.slot_serial
+        model_id = MODEL_ID[sc.model]  # the DI's own kernels for the DI (kernels.for_model)
+        self._kernel = (
+            functools.partial(threads.run_threaded, kn.for_model(kn.slot_parallel, model_id))
+            if self.parallel
+            else kn.for_model(kn.slot_serial, model_id)
+        )
         self.dt = sc.dt
         # each agent's D_max [B, N]: the episode's level (the scenario's unless reset(dmax=...) gives another, e.g.
         # domain randomisation) times its scenario's per-agent factors perturbation.levels [B, N]; each episode's
@@ -445,9 +450,9 @@ class BatchSimulator:
             self._share_to_edges(np.flatnonzero(self._started))
             self._per_edge = True
             self._kernel = (
-                functools.partial(threads.run_threaded, kn.slot_parallel_edges)
+                functools.partial(threads.run_threaded, kn.for_model(kn.slot_parallel_edges, self._params.model))
                 if self.parallel
-                else kn.slot_serial_edges
+                else kn.for_model(kn.slot_serial_edges, self._params.model)
             )
         self._k_channel_tuples()
 
@@ -960,9 +965,9 @@ class BatchSimulator:
             self._k_outputs,
         )
         if self._per_edge:
-            kn.observe_edges(*args, self._k_edges)
+            kn.for_model(kn.observe_edges, self._params.model)(*args, self._k_edges)
         else:
-            kn.observe(*args)
+            kn.for_model(kn.observe, self._params.model)(*args)
         self._ctc[:] = trigger_condition(self.sides) & ~self.diverged[:, None]
 
 

@@ -37,7 +37,9 @@ def theta_bounds(theta_nominal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 @njit(cache=True, _nrt=False, inline="always")
-def trigger_sides(i, Xb, est, rows, n, p, qi, qdi, gb, sb, pb, pbd, qsd, graph, theta_min, theta_max, prm, Y, out, r):
+def trigger_sides(
+    model, i, Xb, est, rows, n, p, qi, qdi, gb, sb, pb, pbd, qsd, graph, theta_min, theta_max, prm, Y, out, r
+):
     """The four sides of Theorem 1's conditions for agent i, written to out[r, LHS1:RHS2 + 1].
 
     Xb [N, S] is the episode's state (:mod:`etc_marl.core.layout`): e, ė come from agent i's self-estimate
@@ -45,7 +47,8 @@ def trigger_sides(i, Xb, est, rows, n, p, qi, qdi, gb, sb, pb, pbd, qsd, graph, 
     neighbours are read as in formation.formation_gradient_bar (Xb when they are shared, eq. (35), est and
     rows None; the per-edge estimates otherwise, D38). qi, qdi, gb, sb, pb, pbd, qsd (q_i, q̇_i,
     ḡ_i, s̄_i, p̄_i, p̄̇_i, q̇_i*) are 3-tuples; graph the episode's Graph (its k_ij and α_M); theta_min/max [p]
-    A4's box; prm the kernel's Params (gains, η, η₂); Y [n, p] scratch.
+    A4's box; prm the kernel's Params (gains, η, η₂); Y [n, p] scratch; model the model id (an integer literal
+    in a model-specialised kernel).
     """
     kp, kg, ks, b, kM, kC = prm.kp, prm.kg, prm.ks, prm.b, prm.kM, prm.kC
     alpha_M, eta, eta2 = graph.alpha_M, prm.eta, prm.eta2
@@ -65,7 +68,7 @@ def trigger_sides(i, Xb, est, rows, n, p, qi, qdi, gb, sb, pb, pbd, qsd, graph, 
         a = vec3.norm(vec3.load(src, edges.neighbour_row(rows, e_, nbr_idx[e_]), QHD, n)) + eta2
         sk += nbr_w[e_] * a * a
     # w = ‖ |Y_i| Δθ_i,max ‖ with Y_i = Y(q_i, q̇_i, p̄̇_i, p̄_i) (eq. 30)
-    regressor3(prm.model, qi, qdi, pbd, pb, Y)
+    regressor3(model, qi, qdi, pbd, pb, Y)
     w2 = 0.0
     for k in range(n):
         acc = 0.0
