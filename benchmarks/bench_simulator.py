@@ -218,7 +218,7 @@ def main() -> None:
                 flush=True,
             )
         rows += chan
-    for name in args.families.split(",") if args.only != "presets" else ():
+    for name in args.families.split(",") if args.only in (None, "family") else ():
         if name not in FAMILY_PRESETS:
             ap.error(f"--families: got {name!r}, expected names from {list(FAMILY_PRESETS)}")
         fam = family_rows(min_s, 1 if args.quick else 2, name=name)

@@ -98,7 +98,8 @@ def _deliver(edges, b, estages, canon, graph, QH, TH, p):
 
 def stage(edges, b, estages, canon, k):
     """(est, rows, rate_args) for the first right-hand side of an RK4 step: the per-edge estimates it reads
-    (the current ones), their rows, and (estimates, θ̄ of their messages, estages[k], canon) for their rates;
+    (the current ones), the row each edge reads — its canonical edge's (canon, :func:`deliver`), the only rows
+    the stages compute — and (estimates, θ̄ of their messages, estages[k], canon) for their rates;
     (None, None, None) on the shared path."""
 
 
@@ -108,7 +109,7 @@ def _stage(edges, b, estages, canon, k):
         return lambda edges, b, estages, canon, k: (None, None, None)
     return lambda edges, b, estages, canon, k: (
         edges.X[b],
-        edges.rows,
+        canon,
         (edges.X[b], edges.theta_msg[b], estages[k], canon),
     )
 
@@ -123,15 +124,15 @@ def _trial_stage(edges, b, estages, canon, k):
         return lambda edges, b, estages, canon, k: (None, None, None)
     return lambda edges, b, estages, canon, k: (
         estages[_XT],
-        edges.rows,
+        canon,
         (estages[_XT], edges.theta_msg[b], estages[k], canon),
     )
 
 
 def rates(rate_args, t, ref, agents, graph, prm, Y, model):
     """The per-edge estimates' rates into rate_args[2] [M, S] (receiver i's estimate of sender j runs the
-    estimator j's self-estimate runs, on its own copy, from the θ̄ of the last message it received); nothing
-    on the shared path."""
+    estimator j's self-estimate runs, on its own copy, from the θ̄ of the last message it received), for the
+    canonical edges only (the others' rows are never read: :func:`stage`); nothing on the shared path."""
 
 
 @overload(rates, inline="always")
@@ -154,11 +155,9 @@ def _edge_rhs(rate_args, ref, agents, graph, prm, Y, model):
     q1s, qsd, qsdd = ref
     for i in range(N):
         for e in range(graph.nbr_ptr[i], graph.nbr_ptr[i + 1]):
-            c = canon[e]
-            if c != e:  # the same estimate as edge c < e, whose rates are done: the same numbers
-                for k in range(QH, layout.state_size(n, p)):
-                    dXE[e, k] = dXE[c, k]
-            elif prm.estimator == ACCURATE:
+            if canon[e] != e:  # the same estimate as edge canon[e] < e: its rates are the ones read (advance)
+                continue
+            if prm.estimator == ACCURATE:
                 qs = agent_target3(graph.nbr_idx[e], q1s, agents.offsets, n)  # the sender's q_j*
                 qh = vec3.load(XE, e, QH, n)
                 qhd = vec3.load(XE, e, QHD, n)
@@ -169,42 +168,51 @@ def _edge_rhs(rate_args, ref, agents, graph, prm, Y, model):
                     dXE[e, k] = 0.0
 
 
-def trial(edges, b, estages, graph, QH, h, k):
-    """The per-edge trial state estages[XT] = XE + h·estages[k] (an RK4 stage); nothing on the shared path."""
+def trial(edges, b, estages, canon, graph, QH, h, k):
+    """The per-edge trial state estages[XT] = XE + h·estages[k] (an RK4 stage) of the canonical edges (the rows
+    :func:`stage` reads); nothing on the shared path."""
 
 
 @overload(trial, inline="always")
-def _trial(edges, b, estages, graph, QH, h, k):
+def _trial(edges, b, estages, canon, graph, QH, h, k):
     if _none(edges):
-        return lambda edges, b, estages, graph, QH, h, k: None
+        return lambda edges, b, estages, canon, graph, QH, h, k: None
 
-    def impl(edges, b, estages, graph, QH, h, k):
+    def impl(edges, b, estages, canon, graph, QH, h, k):
         XE = edges.X[b]
         xt = estages[_XT]
         kk = estages[k]
         for e in range(graph.nbr_ptr[graph.nbr_ptr.shape[0] - 1]):
-            for c in range(QH, XE.shape[1]):
-                xt[e, c] = XE[e, c] + h * kk[e, c]
+            if canon[e] == e:
+                for c in range(QH, XE.shape[1]):
+                    xt[e, c] = XE[e, c] + h * kk[e, c]
 
     return impl
 
 
-def advance(edges, b, estages, graph, QH, h):
+def advance(edges, b, estages, canon, graph, QH, h):
     """XE += h/6 (k₁ + 2k₂ + 2k₃ + k₄), the RK4 step of the per-edge estimates, the same combination as the
-    agents' entry for entry (so a perfect channel gives the shared numbers bit for bit)."""
+    agents' entry for entry (so a perfect channel gives the shared numbers bit for bit), computed for the
+    canonical edges and copied to the others (each equals its canonical edge's, bit for bit: :func:`deliver`),
+    so that every row of XE holds its estimate at the step's end."""
 
 
 @overload(advance, inline="always")
-def _advance(edges, b, estages, graph, QH, h):
+def _advance(edges, b, estages, canon, graph, QH, h):
     if _none(edges):
-        return lambda edges, b, estages, graph, QH, h: None
+        return lambda edges, b, estages, canon, graph, QH, h: None
 
-    def impl(edges, b, estages, graph, QH, h):
+    def impl(edges, b, estages, canon, graph, QH, h):
         XE = edges.X[b]
         k1, k2, k3, k4 = estages[2], estages[3], estages[4], estages[5]
         for e in range(graph.nbr_ptr[graph.nbr_ptr.shape[0] - 1]):
-            for c in range(QH, XE.shape[1]):
-                XE[e, c] += h / 6.0 * (k1[e, c] + 2.0 * k2[e, c] + 2.0 * k3[e, c] + k4[e, c])
+            f = canon[e]  # f ≤ e: done already when f < e
+            if f == e:
+                for c in range(QH, XE.shape[1]):
+                    XE[e, c] += h / 6.0 * (k1[e, c] + 2.0 * k2[e, c] + 2.0 * k3[e, c] + k4[e, c])
+            else:
+                for c in range(QH, XE.shape[1]):
+                    XE[e, c] = XE[f, c]
 
     return impl
 

@@ -257,25 +257,25 @@ def _episode_slot(b, w, ep, broadcast, dist, missions, graphs, prm, scratch, out
         for i in range(N):
             for k in range(S):
                 xt[i, k] = Xb[i, k] + 0.5 * h * k1[i, k]
-        edge_ops.trial(edges, b, estages, graph, QH, 0.5 * h, K1)
+        edge_ops.trial(edges, b, estages, canon, graph, QH, 0.5 * h, K1)
         est, rows, ra = edge_ops.trial_stage(edges, b, estages, canon, K2)
         _rhs(xt, thm, t + 0.5 * h, k2, d_b, b, q1s0, agents, graph, prm, Y, est, rows, ra, model)
         for i in range(N):
             for k in range(S):
                 xt[i, k] = Xb[i, k] + 0.5 * h * k2[i, k]
-        edge_ops.trial(edges, b, estages, graph, QH, 0.5 * h, K2)
+        edge_ops.trial(edges, b, estages, canon, graph, QH, 0.5 * h, K2)
         est, rows, ra = edge_ops.trial_stage(edges, b, estages, canon, K3)
         _rhs(xt, thm, t + 0.5 * h, k3, d_b, b, q1s0, agents, graph, prm, Y, est, rows, ra, model)
         for i in range(N):
             for k in range(S):
                 xt[i, k] = Xb[i, k] + h * k3[i, k]
-        edge_ops.trial(edges, b, estages, graph, QH, h, K3)
+        edge_ops.trial(edges, b, estages, canon, graph, QH, h, K3)
         est, rows, ra = edge_ops.trial_stage(edges, b, estages, canon, K4)
         _rhs(xt, thm, t + h, k4, d_b, b, q1s0, agents, graph, prm, Y, est, rows, ra, model)
         for i in range(N):
             for k in range(S):
                 Xb[i, k] += h / 6.0 * (k1[i, k] + 2.0 * k2[i, k] + 2.0 * k3[i, k] + k4[i, k])
-        edge_ops.advance(edges, b, estages, graph, QH, h)
+        edge_ops.advance(edges, b, estages, canon, graph, QH, h)
         if prm.projection:  # θ̄ kept in A4's box (D28)
             _project_onto_box(Xb, TH, agents.theta_min, agents.theta_max)
     bad = False
