@@ -14,13 +14,15 @@ episode per object)::
 
 Layout (batch size [B], one agent group ``"agents"`` of the N agents, as TorchRL's multi-agent envs have it):
 
-| key | shape | what |
-|---|---|---|
-| ``("agents", "observation")`` | [B, N, 25] float32 | each agent's local view (:mod:`etc_marl.core.observation`; 26 over a channel with acknowledgements) in the bound of :mod:`etc_marl.envs.spaces` |
-| ``("agents", "action")`` | [B, N] int64 / [B, N, 1] float32 | broadcast (1 = broadcast this slot) / η in [0, eta_max] (``action_mode="eta"``) |
-| ``("agents", "reward")`` | [B, N, 1] float32 | the team or local reward of :mod:`etc_marl.envs.core` |
-| ``"done"``, ``"terminated"``, ``"truncated"`` | [B, 1] bool | every agent of an episode ends together: divergence terminates, ``max_cycles`` truncates |
-| ``"state"`` | [B, 4·N·n + 1] float32 | the global state for centralised critics: every agent's (q, q̇, q̂, q̂̇), agent-major, then P(q, t) (``formation_v0``'s ``state()``) |
+- ``("agents", "observation")`` [B, N, 25] float32: each agent's local view (:mod:`etc_marl.core.observation`;
+  26 entries over a channel with acknowledgements), inside the bound of :mod:`etc_marl.envs.spaces`;
+- ``("agents", "action")`` [B, N] int64, 1 = broadcast this slot; with ``action_mode="eta"`` [B, N, 1] float32,
+  the threshold η in [0, eta_max];
+- ``("agents", "reward")`` [B, N, 1] float32: the team or local reward of :mod:`etc_marl.envs.core`;
+- ``"done"``, ``"terminated"``, ``"truncated"`` [B, 1] bool: every agent of an episode ends together, divergence
+  terminates, ``max_cycles`` truncates;
+- ``"state"`` [B, 4·N·n + 1] float32, the global state for centralised critics: every agent's (q, q̇, q̂, q̂̇),
+  agent-major, then P(q, t) (``formation_v0``'s ``state()``).
 
 Resets. ``reset()`` starts every episode; a ``"_reset"`` mask [B, 1] starts only the masked ones (what
 TorchRL's collectors and ``rollout(break_when_any_done=False)`` do), the others keep their state. A finished
