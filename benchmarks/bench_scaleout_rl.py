@@ -1,0 +1,207 @@
+"""Scale-out into the MARL libraries: RLlib and TorchRL/BenchMARL throughput (docs/PERFORMANCE.md, "RLlib and
+TorchRL").
+
+Two sections, each a function ``NAME_section(args=None) -> dict`` (for ``benchmarks/bench_scaleout.py``'s
+``SECTIONS``):
+
+* ``rllib`` — PPO on the new API stack with one shared policy (:func:`etc_marl.envs.rllib.ppo_config`) on the
+  DI formation (T = 2 s, 199 decisions per episode), at 0 env runners (sampling in the driver) and at 2
+  (remote runners, one sub-env each); env steps sampled per wall second of ``algo.train()`` (sampling and the
+  PPO update), and per second of RLlib's own sampling timer where it reports one. The first iteration (numba's
+  compile-cache load in each runner, torch's warm-up) is not timed.
+* ``torchrl`` — the native batched :class:`etc_marl.envs.torchrl.FormationEnv` at B = 1 and B = 64 against
+  TorchRL's ``PettingZooWrapper(formation_v0.parallel_env())`` (one episode per object), env steps per
+  second of ``env.rollout(..., break_when_any_done=False)`` with random actions (resets included); then
+  BenchMARL's MAPPO on the native env (60 episodes per batch, 6 000 frames per iteration: collection plus
+  the update).
+
+Env steps are slots of one episode (each holds N = 6 agent steps). Run: ``python
+benchmarks/bench_scaleout_rl.py [--sections rllib,torchrl] [--quick] [--json]`` with the ray extra (rllib) and
+the torchrl extra (torchrl); a section whose library is missing is reported as skipped. The load average is
+printed before and after each section: the machine is shared, so compare ratios within one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import platform
+import tempfile
+import time
+from collections.abc import Callable
+
+import etc_marl
+
+DI = etc_marl.preset("di-formation")  # T = 2 s: 199 decisions per episode
+
+
+def load() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def _defaults(args: argparse.Namespace | None) -> argparse.Namespace:
+    return args if args is not None else argparse.Namespace(quick=False)
+
+
+def rllib_section(args: argparse.Namespace | None = None) -> dict:
+    """RLlib PPO env-steps/s at 0 and 2 env runners (module docstring)."""
+    if importlib.util.find_spec("ray") is None:
+        return {"skipped": "ray is not installed: pip install 'etc_marl[ray]'"}
+    import ray
+    import torch
+
+    from etc_marl.envs.rllib import ppo_config
+
+    args = _defaults(args)
+    iters = 2 if args.quick else 4
+    batch = 2000
+    out: dict = {"load_before": load(), "train_batch_size": batch, "timed_iterations": iters}
+    ray.init(num_cpus=3, include_dashboard=False, log_to_driver=False)  # 2 runners + slack for the driver
+    try:
+        for runners in (0, 2):
+            config = ppo_config(
+                DI, num_env_runners=runners, seed=0, train_batch_size=batch, minibatch_size=500, num_epochs=2
+            )
+            algo = config.build_algo()
+            try:
+                algo.train()  # not timed: compile-cache load in the runners, torch's first passes
+                steps, wall, sampling = 0, 0.0, 0.0
+                for _ in range(iters):
+                    start = time.perf_counter()
+                    result = algo.train()
+                    wall += time.perf_counter() - start
+                    steps += int(result["env_runners"]["num_env_steps_sampled"])
+                    sampling += float(result.get("timers", {}).get("env_runner_sampling_timer", float("nan")))
+            finally:
+                algo.stop()
+            row = {
+                "env_steps": steps,
+                "env_steps_per_s": steps / wall,
+                "sampling_env_steps_per_s": steps / sampling if sampling > 0 else None,
+                "driver_torch_threads": torch.get_num_threads(),
+            }
+            out[f"runners_{runners}"] = row
+            print(
+                f"rllib  {runners} env runners: {row['env_steps_per_s']:8.0f} env-steps/s over train() "
+                f"({steps} env steps), sampling alone {row['sampling_env_steps_per_s'] or float('nan'):8.0f}, "
+                f"driver torch threads {row['driver_torch_threads']}",
+                flush=True,
+            )
+    finally:
+        ray.shutdown()
+    out["ratio_2_to_0"] = out["runners_2"]["env_steps_per_s"] / out["runners_0"]["env_steps_per_s"]
+    out["load_after"] = load()
+    print(
+        f"rllib  2 runners / 0 runners: {out['ratio_2_to_0']:.2f}x   (load {out['load_before']} -> "
+        f"{out['load_after']})",
+        flush=True,
+    )
+    return out
+
+
+def _rollout_rate(env, steps: int, batch: int, repeats: int) -> float:
+    """Env steps per second of ``env.rollout(steps)`` with random actions (the best of ``repeats``)."""
+    env.rollout(5, break_when_any_done=False)  # warm
+    best = 0.0
+    for _ in range(repeats):
+        start = time.perf_counter()
+        env.rollout(steps, break_when_any_done=False)
+        best = max(best, batch * steps / (time.perf_counter() - start))
+    return best
+
+
+def torchrl_section(args: argparse.Namespace | None = None) -> dict:
+    """TorchRL native against PettingZooWrapper env-steps/s, and BenchMARL MAPPO on the native env."""
+    if importlib.util.find_spec("torchrl") is None:
+        return {"skipped": "torchrl is not installed: pip install 'etc_marl[torchrl]'"}
+    import torch
+    from torchrl.envs import PettingZooWrapper
+
+    from etc_marl.envs import formation_v0
+    from etc_marl.envs.torchrl import FormationEnv
+
+    args = _defaults(args)
+    torch.set_num_threads(1)
+    repeats = 2 if args.quick else 3
+    out: dict = {"load_before": load()}
+    wrapper = PettingZooWrapper(
+        formation_v0.parallel_env(scenario=DI), return_state=True, categorical_actions=True, seed=0
+    )
+    out["wrapper"] = _rollout_rate(wrapper, 400, 1, repeats)
+    out["native_B1"] = _rollout_rate(FormationEnv(DI, 1, seed=0), 400, 1, repeats)
+    out["native_B64"] = _rollout_rate(FormationEnv(DI, 64, seed=0), 400, 64, repeats)
+    out["ratio_native_B1_to_wrapper"] = out["native_B1"] / out["wrapper"]
+    out["ratio_native_B64_to_wrapper"] = out["native_B64"] / out["wrapper"]
+    print(
+        f"torchrl PettingZooWrapper: {out['wrapper']:8.0f} env-steps/s; native B=1 {out['native_B1']:8.0f} "
+        f"({out['ratio_native_B1_to_wrapper']:.1f}x); native B=64 {out['native_B64']:8.0f} "
+        f"({out['ratio_native_B64_to_wrapper']:.0f}x)",
+        flush=True,
+    )
+    if importlib.util.find_spec("benchmarl") is not None:
+        out["mappo"] = _mappo(12_000 if args.quick else 24_000)
+        print(
+            f"torchrl BenchMARL MAPPO on the native env: {out['mappo']['env_steps_per_s']:8.0f} env-steps/s "
+            f"({out['mappo']['frames']} frames in {out['mappo']['seconds']:.1f} s, collection and update)",
+            flush=True,
+        )
+    out["load_after"] = load()
+    print(f"torchrl (load {out['load_before']} -> {out['load_after']})", flush=True)
+    return out
+
+
+def _mappo(frames: int) -> dict:
+    from benchmarl.algorithms import MappoConfig
+    from benchmarl.experiment import Experiment, ExperimentConfig
+    from benchmarl.models.mlp import MlpConfig
+
+    from etc_marl.envs.benchmarl import formation_task
+
+    config = ExperimentConfig.get_from_yaml()
+    config.max_n_frames = frames
+    config.on_policy_collected_frames_per_batch = 6000
+    config.on_policy_n_envs_per_worker = 60
+    config.on_policy_n_minibatch_iters = 4
+    config.on_policy_minibatch_size = 400
+    config.evaluation = config.render = config.create_json = config.checkpoint_at_end = False
+    config.loggers = []
+    config.save_folder = tempfile.mkdtemp(prefix="bench_mappo_")
+    exp = Experiment(
+        task=formation_task(DI),
+        algorithm_config=MappoConfig.get_from_yaml(),
+        model_config=MlpConfig.get_from_yaml(),
+        critic_model_config=MlpConfig.get_from_yaml(),
+        seed=0,
+        config=config,
+    )
+    start = time.perf_counter()
+    exp.run()
+    seconds = time.perf_counter() - start
+    return {"frames": exp.total_frames, "seconds": seconds, "env_steps_per_s": exp.total_frames / seconds}
+
+
+#: the sections, in the order they run
+SECTIONS: dict[str, Callable[[argparse.Namespace | None], dict]] = {"rllib": rllib_section, "torchrl": torchrl_section}
+
+
+def main(argv: list[str] | None = None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--sections", default=",".join(SECTIONS), help=f"comma-separated, from {', '.join(SECTIONS)}")
+    p.add_argument("--quick", action="store_true", help="fewer timed iterations and repeats")
+    p.add_argument("--json", action="store_true", help="print the results as one JSON object at the end")
+    args = p.parse_args(argv)
+    names = [s for s in args.sections.split(",") if s]
+    bad = [s for s in names if s not in SECTIONS]
+    if bad:
+        p.error(f"--sections: got {bad[0]!r}, expected names from {list(SECTIONS)}")
+    print(f"{platform.machine()}, nproc {os.cpu_count()}, Python {platform.python_version()}, load {load()}")
+    results = {name: SECTIONS[name](args) for name in names}
+    if args.json:
+        print(json.dumps(results, indent=1))
+    return results
+
+
+if __name__ == "__main__":
+    main()
