@@ -5,15 +5,16 @@ Two sections, each a function ``NAME_section(args=None) -> dict`` (for ``benchma
 ``SECTIONS``):
 
 * ``rllib`` — PPO on the new API stack with one shared policy (:func:`etc_marl.envs.rllib.ppo_config`) on the
-  DI formation (T = 2 s, 199 decisions per episode), at 0 env runners (sampling in the driver) and at 2
-  (remote runners, one sub-env each); env steps sampled per wall second of ``algo.train()`` (sampling and the
+  DI formation (T = 2 s, 199 decisions per episode), at 0 env runners (sampling in the driver, whose torch runs
+  with its default thread count, then with one thread) and at 2 (remote runners, one sub-env each, torch at
+  one thread there: RLlib's setting); env steps sampled per wall second of ``algo.train()`` (sampling and the
   PPO update), and per second of RLlib's own sampling timer where it reports one. The first iteration (numba's
   compile-cache load in each runner, torch's warm-up) is not timed.
 * ``torchrl`` — the native batched :class:`etc_marl.envs.torchrl.FormationEnv` at B = 1 and B = 64 against
   TorchRL's ``PettingZooWrapper(formation_v0.parallel_env())`` (one episode per object), env steps per
   second of ``env.rollout(..., break_when_any_done=False)`` with random actions (resets included); then
-  BenchMARL's MAPPO on the native env (60 episodes per batch, 6 000 frames per iteration: collection plus
-  the update).
+  BenchMARL's MAPPO on the native env (60 episodes per batch, 6 000 frames per iteration, BenchMARL's default
+  MLPs): env steps per second of the whole run (collection plus the update) and of its collection alone.
 
 Env steps are slots of one episode (each holds N = 6 agent steps). Run: ``python
 benchmarks/bench_scaleout_rl.py [--sections rllib,torchrl] [--quick] [--json]`` with the ray extra (rllib) and
@@ -60,7 +61,9 @@ def rllib_section(args: argparse.Namespace | None = None) -> dict:
     out: dict = {"load_before": load(), "train_batch_size": batch, "timed_iterations": iters}
     ray.init(num_cpus=3, include_dashboard=False, log_to_driver=False)  # 2 runners + slack for the driver
     try:
-        for runners in (0, 2):
+        threads = torch.get_num_threads()
+        for label, runners, torch_threads in (("0", 0, threads), ("0_torch1", 0, 1), ("2", 2, threads)):
+            torch.set_num_threads(torch_threads)  # the driver's; RLlib's remote runners set their own (1)
             config = ppo_config(
                 DI, num_env_runners=runners, seed=0, train_batch_size=batch, minibatch_size=500, num_epochs=2
             )
@@ -82,19 +85,22 @@ def rllib_section(args: argparse.Namespace | None = None) -> dict:
                 "sampling_env_steps_per_s": steps / sampling if sampling > 0 else None,
                 "driver_torch_threads": torch.get_num_threads(),
             }
-            out[f"runners_{runners}"] = row
+            out[f"runners_{label}"] = row
             print(
-                f"rllib  {runners} env runners: {row['env_steps_per_s']:8.0f} env-steps/s over train() "
-                f"({steps} env steps), sampling alone {row['sampling_env_steps_per_s'] or float('nan'):8.0f}, "
-                f"driver torch threads {row['driver_torch_threads']}",
+                f"rllib  {runners} env runners, driver torch {row['driver_torch_threads']} threads: "
+                f"{row['env_steps_per_s']:8.0f} env-steps/s over train() ({steps} env steps), sampling alone "
+                f"{row['sampling_env_steps_per_s'] or float('nan'):8.0f}",
                 flush=True,
             )
     finally:
         ray.shutdown()
+        torch.set_num_threads(threads)
+    out["ratio_0_torch1_to_0"] = out["runners_0_torch1"]["env_steps_per_s"] / out["runners_0"]["env_steps_per_s"]
     out["ratio_2_to_0"] = out["runners_2"]["env_steps_per_s"] / out["runners_0"]["env_steps_per_s"]
     out["load_after"] = load()
     print(
-        f"rllib  2 runners / 0 runners: {out['ratio_2_to_0']:.2f}x   (load {out['load_before']} -> "
+        f"rllib  0 runners with the driver's torch at 1 thread / at {threads}: {out['ratio_0_torch1_to_0']:.1f}x; "
+        f"2 runners / 0 runners: {out['ratio_2_to_0']:.2f}x   (load {out['load_before']} -> "
         f"{out['load_after']})",
         flush=True,
     )
@@ -141,10 +147,11 @@ def torchrl_section(args: argparse.Namespace | None = None) -> dict:
         flush=True,
     )
     if importlib.util.find_spec("benchmarl") is not None:
-        out["mappo"] = _mappo(12_000 if args.quick else 24_000)
+        out["mappo"] = m = _mappo(12_000 if args.quick else 24_000)
         print(
-            f"torchrl BenchMARL MAPPO on the native env: {out['mappo']['env_steps_per_s']:8.0f} env-steps/s "
-            f"({out['mappo']['frames']} frames in {out['mappo']['seconds']:.1f} s, collection and update)",
+            f"torchrl BenchMARL MAPPO on the native env: {m['env_steps_per_s']:8.0f} env-steps/s ({m['frames']} "
+            f"frames in {m['seconds']:.1f} s, collection and update); collection alone "
+            f"{m['collection_env_steps_per_s'] or float('nan'):8.0f}",
             flush=True,
         )
     out["load_after"] = load()
@@ -176,10 +183,25 @@ def _mappo(frames: int) -> dict:
         seed=0,
         config=config,
     )
+    timers: list[dict] = []  # BenchMARL's per-iteration timers, read off its logger call
+    log = exp.logger.log
+
+    def keep(values: dict, step: int | None = None) -> None:
+        if "timers/collection_time" in values:
+            timers.append(values)
+        log(values, step=step)
+
+    exp.logger.log = keep
     start = time.perf_counter()
     exp.run()
     seconds = time.perf_counter() - start
-    return {"frames": exp.total_frames, "seconds": seconds, "env_steps_per_s": exp.total_frames / seconds}
+    collection = sum(t["timers/collection_time"] for t in timers)
+    return {
+        "frames": exp.total_frames,
+        "seconds": seconds,
+        "env_steps_per_s": exp.total_frames / seconds,
+        "collection_env_steps_per_s": exp.total_frames / collection if collection > 0 else None,
+    }
 
 
 #: the sections, in the order they run
