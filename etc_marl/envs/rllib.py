@@ -27,7 +27,10 @@ built by hand (a plain dict config) takes the seeds it is given, as ``formation_
 
 Threads. Building the env does not start numba's threading layer nor change torch's thread count: single
 episodes run the serial kernel (D41, etc_marl.core.threads; tests/test_rllib.py checks both inside an
-env runner). So RLlib's torch settings stand and no ``NUMBA_THREADING_LAYER`` is needed.
+env runner). So RLlib's torch settings stand and no ``NUMBA_THREADING_LAYER`` is needed. Ray gives its env
+runners one OpenMP thread each but leaves the driver's torch at its default; on a small machine call
+``torch.set_num_threads(1)`` in the driver, where the learner (and, without runners, the sampling) runs
+(docs/PERFORMANCE.md, "RLlib and TorchRL": 7× at 0 runners on 2 loaded cores). This module does not set it.
 """
 
 from __future__ import annotations
