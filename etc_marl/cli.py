@@ -7,6 +7,7 @@
                      learned] [--seeds 20 | --draws 50] [--out DIR] [--json] [--policy-file FILE.npz ...]
     etc-marl train --scenario PRESET|FILE [--action-mode broadcast|eta] [--lambda X] [--timesteps N]
                    [--num-envs B] [--seed S] [--out DIR] [--resume | --force] [--p-scale C] [--warm-start FILE]
+    etc-marl train --scenario FAMILY [--seed S] [--out DIR]      (the family recipe, as train-family with defaults)
     etc-marl search-schedule --scenario PRESET|FILE --messages M --out FILE.json [--reference-period K]
                    [--horizon T] [--ends T1,T2] [--seeds N]
     etc-marl train-front --scenario PRESET|FILE [--lambdas X,Y,...] [--action-modes broadcast,eta] [--out DIR]
@@ -309,7 +310,9 @@ def _build_parser() -> argparse.ArgumentParser:
         "train a PPO triggering policy (needs the rl extra)",
         "stable-baselines3 PPO on SharedPolicyVecEnv; resumable; exports numpy weights. "
         "The options are the fields of etc_marl.learning.config.TrainConfig and "
-        "etc_marl.envs.config.EnvConfig.",
+        "etc_marl.envs.config.EnvConfig. With a scenario family (--scenario di-formation-family, or a file "
+        "with distributions) it runs the family recipe instead, as train-family with its defaults: only "
+        "--seed and --out apply.",
         TrainConfig(),
         ("ppo_kwargs", "progress", "command"),
     )
@@ -697,13 +700,38 @@ def _train_config(args: argparse.Namespace, config: Any) -> Any:
 def train_cmd(args: argparse.Namespace) -> int:
     from etc_marl.learning.config import TrainConfig
     from etc_marl.learning.training import train
+    from etc_marl.scenario.family import Family
 
-    sc = _scenario(args.scenario)
+    sc = _family_or_scenario(args.scenario)
+    if isinstance(sc, Family):
+        # Over a family, PPO from a random start does not reach the baselines (docs/RESULTS.md): train runs the
+        # recipe that does, the family recipe (D43), with its defaults; PPO's options do not apply there.
+        return _train_family(args, sc)
     _check_out("--out", args.out)
     path = train(sc, _train_config(args, TrainConfig()))
     steps = json.loads(path.with_suffix(".json").read_text())["timesteps"]
     print(f"policy written to {path} (sidecar {path.with_suffix('.json')}) after {steps:,} agent-steps")
     return 0
+
+
+_TRAIN_FLAGS_OVER_A_FAMILY = ("--scenario", "--seed", "--out")
+
+
+def _train_family(args: argparse.Namespace, fam) -> int:
+    """``etc-marl train --scenario FAMILY``: the family recipe with its defaults, ``--seed`` and ``--out``."""
+    from etc_marl.learning.family_recipe import FamilyTrainConfig, train_family
+
+    given = [a.split("=", 1)[0] for a in args.argv[1:] if a.startswith("--")]
+    ppo_only = [a for a in given if a not in _TRAIN_FLAGS_OVER_A_FAMILY]
+    if ppo_only:
+        raise ValueError(
+            f"{', '.join(ppo_only)}: PPO's options, but {fam.name!r} is a scenario family, which etc-marl train "
+            f"trains with the family recipe (it takes {', '.join(_TRAIN_FLAGS_OVER_A_FAMILY)}); for the "
+            f"recipe's own options use etc-marl train-family --scenario {args.scenario}"
+        )
+    _check_out("--out", args.out)
+    print(f"{PROG}: {fam.name!r} is a scenario family: training with the family recipe (etc-marl train-family)")
+    return _report_family_policy(train_family(fam, FamilyTrainConfig(seed=args.seed, out=args.out)))
 
 
 def train_family_cmd(args: argparse.Namespace) -> int:
@@ -718,7 +746,10 @@ def train_family_cmd(args: argparse.Namespace) -> int:
         )
     _check_out("--out", args.out)
     cfg = config_from_args(FamilyTrainConfig(), args, style=_FLAG_STYLE)
-    pol = train_family(fam, cfg)
+    return _report_family_policy(train_family(fam, cfg))
+
+
+def _report_family_policy(pol) -> int:
     meta = pol.meta
     print(
         f"policy written to {pol.path} (sidecar {pol.path.with_suffix('.json')}) after "

@@ -507,3 +507,29 @@ def test_a_relative_out_inside_the_working_directory_creates_its_folders(capsys,
     assert (tmp_path / "results" / "rep" / "ss_formation.csv").exists()
     rc, out, err = run(capsys, "reproduce", "--quick", "--out", "../escape/rep", "--only", "ss_formation")
     assert rc == 2 and "does not exist" in err and not (tmp_path.parent / "escape").exists()
+
+
+def test_train_over_a_family_runs_the_family_recipe_and_refuses_ppo_options(monkeypatch, tmp_path, capsys):
+    """`etc-marl train --scenario FAMILY` runs the recipe that reaches the baselines (D43), with its defaults,
+    --seed and --out; a PPO option there is an error that names it instead of being silently dropped."""
+    import etc_marl.learning.family_recipe as recipe
+    from etc_marl.learning.family_recipe import FamilyTrainConfig
+    from etc_marl.scenario.families import family
+
+    seen = []
+
+    def fake_train_family(fam, cfg):
+        seen.append((fam, cfg))
+        raise KeyboardInterrupt  # stop here: nothing is trained
+
+    monkeypatch.setattr(recipe, "train_family", fake_train_family)
+    out = str(tmp_path / "run")
+    assert main(["train", "--scenario", "di-formation-family", "--seed", "3", "--out", out]) == 130
+    ((fam, cfg),) = seen
+    assert fam.to_dict() == family("di-formation-family").to_dict()
+    assert cfg == FamilyTrainConfig(seed=3, out=out)
+    capsys.readouterr()
+    assert main(["train", "--scenario", "di-formation-family", "--timesteps", "5000", "--lambda=0.1"]) == 2
+    err = capsys.readouterr().err
+    assert "--timesteps, --lambda: PPO's options" in err and "train-family --scenario di-formation-family" in err
+    assert len(seen) == 1
