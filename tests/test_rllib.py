@@ -99,3 +99,17 @@ def test_two_env_runners_train_two_iterations_with_samples_and_distinct_seeds():
     assert sorted(flat) == sorted(runner_seed(0 + w + i, w) for w in (1, 2) for i in (0, 1))
     for before, after, layer in threads:
         assert after == before and not layer
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"seed": -1}, "seed"),
+        ({"seed": True}, "seed"),
+        ({"num_env_runners": -1}, "num_env_runners"),
+        ({"train_batch_size": 0}, "train_batch_size"),
+    ],
+)
+def test_ppo_config_names_a_bad_argument(kwargs, field):
+    with pytest.raises(ValueError, match=f"^{field}: got"):
+        ppo_config(SHORT, **kwargs)

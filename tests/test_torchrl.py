@@ -123,6 +123,12 @@ def test_state_holds_every_agents_q_qd_estimates_and_P():
         np.testing.assert_array_equal(td["state"][b].numpy(), env.core.state(b))
 
 
+@pytest.mark.parametrize("B", [0, -1, 2.0, True])
+def test_a_bad_batch_size_is_named(B):
+    with pytest.raises(ValueError, match="^num_envs: got"):
+        FormationEnv("di-formation", num_envs=B)
+
+
 def test_a_family_whose_team_size_varies_runs_at_the_team_size_given():
     with pytest.raises(ScenarioError, match="team_size=N"):
         FormationEnv("di-gusts", num_envs=4)
