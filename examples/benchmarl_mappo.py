@@ -45,6 +45,7 @@ def experiment(
     task = formation_task(scenario, action_mode=action_mode, team_size=team_size, **env_kwargs)
     config = ExperimentConfig.get_from_yaml()
     config.max_n_frames = frames
+    frames_per_batch = min(frames_per_batch, frames)  # a short run is one batch, not a whole default one
     config.on_policy_collected_frames_per_batch = frames_per_batch
     config.on_policy_n_envs_per_worker = num_envs  # episodes in the one batched env
     config.on_policy_n_minibatch_iters = epochs
