@@ -10,6 +10,7 @@
     etc-marl search-schedule --scenario PRESET|FILE --messages M --out FILE.json [--reference-period K]
                    [--horizon T] [--ends T1,T2] [--seeds N]
     etc-marl train-front --scenario PRESET|FILE [--lambdas X,Y,...] [--action-modes broadcast,eta] [--out DIR]
+    etc-marl sweep SPEC.toml [--backend local|ray] [--address ADDR] [--workers K] [--out DIR] [--resume | --force]
 
 ``etc-marl COMMAND --help`` lists every option with its default. The options of ``train`` and
 ``train-front`` are derived from :class:`etc_marl.learning.config.TrainConfig` /
@@ -390,6 +391,27 @@ def _build_parser() -> argparse.ArgumentParser:
             "train.env.lam",
         ),
     )
+
+    sw = sub.add_parser(
+        "sweep",
+        help="run a sweep (scenarios × fields × policy knobs × seeds) locally or on Ray; resumable",
+        **fmt,
+        description="The product a TOML spec describes (docs/SWEEPS.md, examples/sweeps/), run in batches: one "
+        "Parquet file per batch as it finishes, the merged OUT/table.parquet and OUT/summary.csv at the end. "
+        "Needs pyarrow; --backend ray needs the ray extra.",
+    )
+    sw.add_argument("spec", metavar="SPEC.toml", help="the sweep's specification")
+    sw.add_argument("--backend", choices=("local", "ray"), default="local", help="where the batches run")
+    sw.add_argument(
+        "--address",
+        metavar="ADDR",
+        help="a running Ray cluster (auto, HOST:6379, ray://HOST:10001; default: start a local one for the run)",
+    )
+    sw.add_argument("--workers", type=int, metavar="K", help="Ray tasks at most at once (default: the cluster's CPUs)")
+    sw.add_argument("--out", metavar="DIR", help="output directory (default: results/sweep-NAME)")
+    again = sw.add_mutually_exclusive_group()
+    again.add_argument("--resume", action="store_true", help="finish the sweep in OUT, rerunning only missing batches")
+    again.add_argument("--force", action="store_true", help="delete the sweep in OUT and start afresh")
     return parser
 
 
@@ -765,6 +787,28 @@ def train_front_cmd(args: argparse.Namespace) -> int:
     return 0
 
 
+def sweep_cmd(args: argparse.Namespace) -> int:
+    from etc_marl.sweep.run import run_sweep, summary_text
+
+    _check_out("--out", args.out)
+    res = run_sweep(
+        args.spec,
+        args.out,
+        backend=args.backend,
+        address=args.address,
+        workers=args.workers,
+        resume=args.resume,
+        force=args.force,
+    )
+    grid = [c for c in res.table.column_names if c.startswith("grid.")]
+    print(summary_text(res.summary, grid))
+    print(
+        f"\n{res.table.num_rows} episodes in {res.ran + res.reused} batches ({res.ran} run, {res.reused} read back): "
+        f"{res.out}/table.parquet, summary.csv, batches/"
+    )
+    return 0
+
+
 COMMANDS = {
     "simulate": simulate,
     "reproduce": reproduce,
@@ -773,6 +817,7 @@ COMMANDS = {
     "train-front": train_front_cmd,
     "train-family": train_family_cmd,
     "search-schedule": search_schedule_cmd,
+    "sweep": sweep_cmd,
 }
 
 # Names the library uses for what a flag sets, where they are not the flag's own name.
@@ -801,7 +846,7 @@ def _message(err: BaseException, args: argparse.Namespace, parser: argparse.Argu
         flag = given.get(str(err.filename))
         return f"{flag + ': ' if flag else ''}{err.filename}: {err.strerror or err}"
     text = str(err)
-    if isinstance(err, ScenarioError) and args.scenario in given:  # a field of the file: say which file
+    if isinstance(err, ScenarioError) and getattr(args, "scenario", None) in given:  # a field of the file: name it
         return f"--scenario {args.scenario}: {text}"
     if isinstance(err, json.JSONDecodeError):
         return f"a file read is not valid JSON ({text})"

@@ -20,6 +20,7 @@ LAYERS = {
     "etc_marl.analysis": 4,
     "etc_marl.learning": 5,
     "etc_marl.reproduce": 5,
+    "etc_marl.sweep": 5,
     "etc_marl.cli": 6,
 }
 

@@ -1,0 +1,12 @@
+"""Sweeps: the product of scenarios or family fields, policy knobs and seeds, run in batches on this machine or
+on a Ray cluster, one Parquet file per batch, resumable (``etc-marl sweep``, docs/SWEEPS.md).
+
+:mod:`~etc_marl.sweep.spec` reads and expands the TOML spec, :mod:`~etc_marl.sweep.batch` runs one batch (the
+comparison's per-draw driver), :mod:`~etc_marl.sweep.run` the files and the local backend,
+:mod:`~etc_marl.sweep.ray_backend` the Ray backend.
+"""
+
+from etc_marl.sweep.run import BACKENDS, SweepResult, run_sweep
+from etc_marl.sweep.spec import SweepSpec, load_spec
+
+__all__ = ["BACKENDS", "SweepResult", "SweepSpec", "load_spec", "run_sweep"]

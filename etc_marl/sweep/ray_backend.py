@@ -1,0 +1,96 @@
+"""The sweep's Ray backend: each batch a Ray task, on a running cluster or on a local one started for the run.
+
+Workers get one numba thread each and the serial kernel (:data:`WORKER_ENV`, through the tasks'
+``runtime_env``): two workers with two numba threads each on two cores ran 10–25× slower than one thread each,
+and numba's OpenMP layer would reset torch's thread count in a worker (D41). Before the first task the driver
+runs one draw of each kind of batch (system × policy class), so numba compiles the kernels once, here, into its
+on-disk cache, which every worker on this machine then loads instead of compiling again (≈ 45 s each on a cold
+cache). On a cluster of several machines each machine compiles once, in its first worker.
+
+Tasks return their rows; the driver writes each batch's file as its task finishes, so the workers need no
+shared file system — only the package (``pip install etc_marl`` on every node) and, for learned or schedule
+policies, nothing else: the policy objects travel with the tasks.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from collections.abc import Callable
+
+from etc_marl.core.simulator import system_key
+from etc_marl.sweep.batch import BatchTask, run_batch
+from etc_marl.sweep.extras import import_ray
+
+__all__ = ["WORKER_ENV", "run_ray", "warm_cache", "worker_options"]
+
+#: the environment of the workers: one numba thread, numba's own thread pool (no OpenMP), etc_marl serial
+WORKER_ENV = {
+    "ETC_MARL_NUM_THREADS": "1",
+    "NUMBA_NUM_THREADS": "1",
+    "NUMBA_THREADING_LAYER": "workqueue",
+    "OMP_NUM_THREADS": "1",
+}
+
+
+def worker_options() -> dict:
+    """The options of every task the sweep sends: one CPU, and :data:`WORKER_ENV` in the worker's environment."""
+    return {"num_cpus": 1, "runtime_env": {"env_vars": dict(WORKER_ENV)}}
+
+
+def warm_cache(tasks: list[BatchTask]) -> int:
+    """Run the first draw of one task per (system, policy class) in this process, so that numba's on-disk cache
+    holds every kernel the tasks need; returns how many were run."""
+    seen = set()
+    for t in tasks:
+        kind = (system_key(t.scenarios[0]), type(t.policy).__qualname__)
+        if kind in seen:
+            continue
+        seen.add(kind)
+        one = dataclasses.replace(t, policy=copy.deepcopy(t.policy), scenarios=t.scenarios[:1], seeds=t.seeds[:1])
+        run_batch(one)
+    return len(seen)
+
+
+def run_ray(
+    tasks: list[BatchTask],
+    done: Callable[[BatchTask, dict], None],
+    *,
+    address: str | None = None,
+    workers: int | None = None,
+) -> None:
+    """Run ``tasks`` as Ray tasks, calling ``done(task, columns)`` in the driver as each finishes.
+
+    ``address``: a running cluster ("auto", "ray://host:10001", "host:6379"); None starts a local one for the
+    run (``workers`` CPUs, default every core) and shuts it down afterwards. ``workers``: tasks at most in
+    flight (default: the cluster's CPUs). A Ray session already open in this process is used as it is.
+    """
+    ray = import_ray()
+    warm_cache(tasks)
+    started = not ray.is_initialized()
+    if started:
+        kwargs = {"include_dashboard": False, "logging_level": "ERROR"}
+        if address is None:
+            ray.init(num_cpus=workers, **kwargs)
+        else:
+            ray.init(address=address, **kwargs)
+    try:
+        remote = ray.remote(run_batch).options(**worker_options())
+        limit = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
+        # on a cluster of our own its CPUs bound the tasks running, and a second task queued per worker leaves no
+        # idle gap between two; on someone else's cluster ``workers`` itself is the bound
+        cap = 2 * limit if started and address is None or workers is None else workers
+        queue = list(tasks)
+        queue.reverse()  # pop() from the end: submitted in batch order
+        running: dict = {}
+        while queue or running:
+            while queue and len(running) < cap:
+                t = queue.pop()
+                running[remote.remote(t)] = t
+            ready, _ = ray.wait(list(running), num_returns=1)
+            for ref in ready:
+                t = running.pop(ref)
+                done(t, ray.get(ref))
+    finally:
+        if started:
+            ray.shutdown()
