@@ -370,7 +370,7 @@ def _build_parser() -> argparse.ArgumentParser:
         help="stop after N evaluations (default: none; the search is deterministic: the same N, the same schedule)",
     )
 
-    training_parser(
+    tfront = training_parser(
         "train-front",
         "train one policy per λ (resumable)",
         "One PPO policy per λ and action mode into OUT/MODE_lamλ, skipping the finished "
@@ -391,6 +391,20 @@ def _build_parser() -> argparse.ArgumentParser:
             "train.env.lam",
         ),
     )
+    tfront.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="local: one run after the other here; ray: one Ray Tune trial per (mode, λ, seed) (the ray extra)",
+    )
+    tfront.add_argument(
+        "--seeds",
+        type=list_of(int, "comma-separated seeds"),
+        metavar="LIST",
+        help="with --backend ray: training seeds, one run each (OUT/MODE_lamλ_seedS; default: --seed alone)",
+    )
+    tfront.add_argument("--address", metavar="ADDR", help="with --backend ray: a running cluster (default: start one)")
+    tfront.add_argument("--workers", type=int, metavar="K", help="with --backend ray: trials at most at once")
 
     sw = sub.add_parser(
         "sweep",
@@ -782,6 +796,16 @@ def train_front_cmd(args: argparse.Namespace) -> int:
 
     sc = _scenario(args.scenario)
     _check_out("--out", args.out)
+    if args.backend == "ray":
+        from etc_marl.sweep.tune_front import train_front_ray
+
+        cfg = _train_config(args, FrontConfig())
+        paths = train_front_ray(sc, cfg, seeds=args.seeds, address=args.address, workers=args.workers)
+        print("\n".join(str(p) for p in paths))
+        return 0
+    for flag in ("seeds", "address", "workers"):
+        if getattr(args, flag) is not None:
+            raise ValueError(f"--{flag}: given, but the backend is local: add --backend ray (locally: --seed)")
     paths = train_front(sc, _train_config(args, FrontConfig()))
     print("\n".join(str(p) for p in paths))
     return 0

@@ -62,3 +62,32 @@ def test_workers_run_one_numba_thread(cluster):
     env, numba_threads, etc_threads = ray.get(ray.remote(probe).options(**worker_options()).remote())
     assert env == WORKER_ENV
     assert numba_threads == 1 and etc_threads == 1
+
+
+def test_train_front_on_tune_sets_each_trials_seed_and_resumes(tmp_path, cluster):
+    pytest.importorskip("stable_baselines3")
+    import json
+
+    import numpy as np
+
+    from etc_marl import preset
+    from etc_marl.learning.config import FrontConfig, TrainConfig
+    from etc_marl.learning.training import train
+    from etc_marl.sweep.tune_front import train_front_ray
+
+    sc = preset("di-formation").replace(T=0.4)
+    tc = TrainConfig(timesteps=384, num_envs=2, eval_seeds=2, progress=False)
+    cfg = FrontConfig(lams=(0.01,), action_modes=("eta",), out=str(tmp_path / "front"), train=tc)
+    paths = train_front_ray(sc, cfg, seeds=[0, 1], workers=2)
+    assert [p.parent.name for p in paths] == ["eta_lam0.01_seed0", "eta_lam0.01_seed1"]
+    assert [json.loads(p.with_suffix(".json").read_text())["seed"] for p in paths] == [0, 1]
+    # the trial's seed decides the run: seed 0 on Tune is seed 0 here, weight for weight
+    here = train(sc, tc, action_mode="eta", lam=0.01, seed=0, out=str(tmp_path / "here"))
+    a, b = np.load(paths[0]), np.load(here)
+    assert sorted(a.files) == sorted(b.files) and all(np.array_equal(a[k], b[k]) for k in a.files)
+    assert not all(np.array_equal(a[k], np.load(paths[1])[k]) for k in a.files)
+    # resuming: a finished run is not trained again, a lost one is
+    stamp = paths[0].stat().st_mtime_ns
+    paths[1].unlink()
+    again = train_front_ray(sc, cfg, seeds=[0, 1], workers=2)
+    assert again == paths and paths[1].exists() and paths[0].stat().st_mtime_ns == stamp

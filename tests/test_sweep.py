@@ -263,3 +263,17 @@ def test_the_example_spec_is_valid():
     batches = spec.batches()
     assert len(batches) == 3 * 7 * 2  # dmax × policy points × seed chunks
     assert [b.seeds[0] for b in batches[:2]] == [1_000_000, 1_000_010]
+
+
+def test_every_sweep_option_has_help(capsys):
+    assert main(["sweep", "--help"]) == 0
+    out = capsys.readouterr().out
+    for flag in ("--backend", "--address", "--workers", "--out", "--resume", "--force"):
+        assert flag in out
+    assert "docs/SWEEPS.md" in out and "(default: local)" in out
+
+
+def test_train_front_options_of_the_ray_backend_need_it(capsys):
+    for extra in (["--seeds", "0,1"], ["--address", "auto"], ["--workers", "2"]):
+        assert main(["train-front", "--scenario", "di-formation", *extra]) == 2
+        assert "given, but the backend is local: add --backend ray" in capsys.readouterr().err

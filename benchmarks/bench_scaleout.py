@@ -1,0 +1,120 @@
+"""Scale-out: beyond one process (docs/PERFORMANCE.md, "Scale-out").
+
+Sections (``--sections``, comma-separated; each a function ``section_NAME(args) -> dict`` in :data:`SECTIONS`,
+so that other sections — RLlib, TorchRL — sit beside these):
+
+* ``sweep`` — one sweep (:data:`SWEEP_SPEC`: the DI formation family, 6 policy points × 40 draws in batches of
+  10) run by ``etc-marl sweep``'s local backend and by its Ray backend on a local cluster of 1 and 2 workers,
+  in one run, each into a fresh folder; episodes/s over the sweep's wall time (cluster start apart), the
+  ratios to local, and whether the three tables are equal. The compile cache is warm for all three (the local
+  run goes first; Ray's driver warms it again, as it does on every run, which costs one draw per kind).
+
+Run: ``python benchmarks/bench_scaleout.py [--sections sweep] [--draws 40] [--json]`` (needs the ray extra).
+The machine's load average is printed before and after each section: other jobs lower every figure, and two
+workers cannot beat one by more than the cores left free.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+SWEEP_SPEC = """
+name = "bench-scaleout"
+scenario = "di-formation-family"
+[seeds]
+count = {draws}
+per_batch = 10
+[policies]
+analytic = [1.0, 5.0]
+periodic = [5, 10, 20]
+relative = [0.1]
+"""
+
+
+def load() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def section_sweep(args: argparse.Namespace) -> dict:
+    """Local against Ray with 1 and 2 workers, on one sweep (module docstring)."""
+    import ray
+
+    from etc_marl.sweep import run_sweep
+
+    out: dict = {"draws": args.draws, "load_before": load()}
+    with tempfile.TemporaryDirectory() as tmp:
+        spec = Path(tmp) / "bench.toml"
+        spec.write_text(SWEEP_SPEC.format(draws=args.draws))
+        t0 = time.perf_counter()
+        local = run_sweep(spec, Path(tmp) / "local", progress=False)
+        wall = time.perf_counter() - t0
+        episodes = local.table.num_rows
+        out["episodes"], out["batches"] = episodes, local.ran
+        out["local"] = {"wall_s": wall, "episodes_per_s": episodes / wall, "load": load()}
+        tables = {"local": local.table}
+        for k in (1, 2):
+            t0 = time.perf_counter()
+            ray.init(num_cpus=k, include_dashboard=False, logging_level="ERROR")
+            start = time.perf_counter() - t0
+            try:
+                t0 = time.perf_counter()
+                res = run_sweep(spec, Path(tmp) / f"ray{k}", backend="ray", workers=k, progress=False)
+                wall = time.perf_counter() - t0
+            finally:
+                ray.shutdown()
+            tables[f"ray{k}"] = res.table
+            out[f"ray_{k}"] = {
+                "cluster_start_s": start,
+                "wall_s": wall,
+                "episodes_per_s": episodes / wall,
+                "vs_local": out["local"]["wall_s"] / wall,
+                "load": load(),
+            }
+        out["tables_equal"] = all(t.equals(tables["local"]) for t in tables.values())
+    out["load_after"] = load()
+    lines = [
+        f"sweep: {episodes} episodes in {out['batches']} batches (DI formation family, 6 policy points × "
+        f"{args.draws} draws), load before {out['load_before']}",
+        f"  local           {out['local']['wall_s']:7.1f} s  {out['local']['episodes_per_s']:7.1f} episodes/s",
+    ]
+    for k in (1, 2):
+        r = out[f"ray_{k}"]
+        lines.append(
+            f"  ray, {k} worker{'s' if k > 1 else ' '}  {r['wall_s']:7.1f} s  {r['episodes_per_s']:7.1f} episodes/s  "
+            f"{r['vs_local']:.2f}× local  (cluster start {r['cluster_start_s']:.1f} s, load {r['load']})"
+        )
+    lines.append(f"  tables equal: {out['tables_equal']}; load after {out['load_after']}")
+    print("\n".join(lines), flush=True)
+    return out
+
+
+#: the sections, in the order they run; add yours here
+SECTIONS: dict[str, Callable[[argparse.Namespace], dict]] = {"sweep": section_sweep}
+
+
+def main(argv: list[str] | None = None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--sections", default=",".join(SECTIONS), help=f"comma-separated, from {', '.join(SECTIONS)}")
+    p.add_argument("--draws", type=int, default=40, help="sweep: draws per policy point")
+    p.add_argument("--json", action="store_true", help="print the results as one JSON object at the end")
+    args = p.parse_args(argv)
+    names = [s for s in args.sections.split(",") if s]
+    bad = [s for s in names if s not in SECTIONS]
+    if bad:
+        p.error(f"--sections: got {bad[0]!r}, expected names from {list(SECTIONS)}")
+    print(f"{platform.machine()}, nproc {os.cpu_count()}, Python {platform.python_version()}, load {load()}")
+    results = {name: SECTIONS[name](args) for name in names}
+    if args.json:
+        print(json.dumps(results, indent=1))
+    return results
+
+
+if __name__ == "__main__":
+    main()
