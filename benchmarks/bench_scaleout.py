@@ -6,8 +6,14 @@ so that other sections — RLlib, TorchRL — sit beside these):
 * ``sweep`` — one sweep (:data:`SWEEP_SPEC`: the DI formation family, 6 policy points × 40 draws in batches of
   10) run by ``etc-marl sweep``'s local backend and by its Ray backend on a local cluster of 1 and 2 workers,
   in one run, each into a fresh folder; episodes/s over the sweep's wall time (cluster start apart), the
-  ratios to local, and whether the three tables are equal. The compile cache is warm for all three (the local
-  run goes first; Ray's driver warms it again, as it does on every run, which costs one draw per kind).
+  ratios to local, and whether the three tables are equal. The local sweep runs twice: first in a process that
+  has not run a kernel yet (it loads them from numba's cache, or compiles them), then warm, the figure the
+  ratios use. Each Ray worker loads the kernels from the cache on its first task (the driver has warmed it,
+  as it does on every run, one draw per kind of batch): that is in Ray's figures.
+
+CPU seconds are given beside the wall times: Ray's workers run in a session of their own, which Linux's
+autogroup scheduler shares the cores with as one more group, so on a loaded machine their wall time says as
+much about the scheduler as about Ray.
 
 Run: ``python benchmarks/bench_scaleout.py [--sections sweep] [--draws 40] [--json]`` (needs the ray extra).
 The machine's load average is printed before and after each section: other jobs lower every figure, and two
@@ -18,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import tempfile
@@ -42,6 +49,31 @@ def load() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
+def descendants_cpu() -> dict[str, float]:
+    """CPU seconds (user + sys) of this process's living descendants, read from /proc: Ray's workers (named
+    ``ray::…``) and its other processes (GCS, raylet, dashboard …). {} where /proc is not there."""
+    tick = os.sysconf("SC_CLK_TCK")
+    parent: dict[int, int] = {}
+    stat: dict[int, tuple[str, float]] = {}
+    for d in Path("/proc").glob("[0-9]*"):
+        try:
+            text = (d / "stat").read_text()
+        except OSError:
+            continue
+        name = text[text.index("(") + 1 : text.rindex(")")]
+        fields = text[text.rindex(")") + 2 :].split()
+        parent[int(d.name)] = int(fields[1])
+        stat[int(d.name)] = (name, (int(fields[11]) + int(fields[12])) / tick)
+    me, out = os.getpid(), {"workers": 0.0, "other": 0.0}
+    for pid, (name, cpu) in stat.items():
+        p = pid
+        while p > 1 and p != me:
+            p = parent.get(p, 1)
+        if p == me and pid != me:
+            out["workers" if name.startswith("ray::") else "other"] += cpu
+    return out
+
+
 def section_sweep(args: argparse.Namespace) -> dict:
     """Local against Ray with 1 and 2 workers, on one sweep (module docstring)."""
     import ray
@@ -53,28 +85,36 @@ def section_sweep(args: argparse.Namespace) -> dict:
         spec = Path(tmp) / "bench.toml"
         spec.write_text(SWEEP_SPEC.format(draws=args.draws))
         t0 = time.perf_counter()
+        run_sweep(spec, Path(tmp) / "first", progress=False)  # this process loads (or compiles) the kernels
+        first = time.perf_counter() - t0
+        t0, c0 = time.perf_counter(), time.process_time()
         local = run_sweep(spec, Path(tmp) / "local", progress=False)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         episodes = local.table.num_rows
         out["episodes"], out["batches"] = episodes, local.ran
-        out["local"] = {"wall_s": wall, "episodes_per_s": episodes / wall, "load": load()}
+        out["local_first"] = {"wall_s": first, "episodes_per_s": episodes / first}
+        out["local"] = {"wall_s": wall, "episodes_per_s": episodes / wall, "cpu_s": cpu, "load": load()}
         tables = {"local": local.table}
         for k in (1, 2):
             t0 = time.perf_counter()
             ray.init(num_cpus=k, include_dashboard=False, logging_level="ERROR")
             start = time.perf_counter() - t0
             try:
-                t0 = time.perf_counter()
+                before = descendants_cpu()
+                t0, c0 = time.perf_counter(), time.process_time()
                 res = run_sweep(spec, Path(tmp) / f"ray{k}", backend="ray", workers=k, progress=False)
-                wall = time.perf_counter() - t0
+                wall, driver = time.perf_counter() - t0, time.process_time() - c0
+                after = descendants_cpu()  # the workers live until shutdown
             finally:
                 ray.shutdown()
+            cpu = {k2: after.get(k2, math.nan) - before.get(k2, math.nan) for k2 in ("workers", "other")}
             tables[f"ray{k}"] = res.table
             out[f"ray_{k}"] = {
                 "cluster_start_s": start,
                 "wall_s": wall,
                 "episodes_per_s": episodes / wall,
                 "vs_local": out["local"]["wall_s"] / wall,
+                "cpu_s": {"driver": driver, **cpu},
                 "load": load(),
             }
         out["tables_equal"] = all(t.equals(tables["local"]) for t in tables.values())
@@ -82,13 +122,17 @@ def section_sweep(args: argparse.Namespace) -> dict:
     lines = [
         f"sweep: {episodes} episodes in {out['batches']} batches (DI formation family, 6 policy points × "
         f"{args.draws} draws), load before {out['load_before']}",
-        f"  local           {out['local']['wall_s']:7.1f} s  {out['local']['episodes_per_s']:7.1f} episodes/s",
+        f"  local, first    {first:7.1f} s  {episodes / first:7.1f} episodes/s  (the process loads the kernels)",
+        f"  local           {out['local']['wall_s']:7.1f} s  {out['local']['episodes_per_s']:7.1f} episodes/s        "
+        f"CPU {out['local']['cpu_s']:.1f} s",
     ]
     for k in (1, 2):
         r = out[f"ray_{k}"]
+        c = r["cpu_s"]
         lines.append(
             f"  ray, {k} worker{'s' if k > 1 else ' '}  {r['wall_s']:7.1f} s  {r['episodes_per_s']:7.1f} episodes/s  "
-            f"{r['vs_local']:.2f}× local  (cluster start {r['cluster_start_s']:.1f} s, load {r['load']})"
+            f"{r['vs_local']:.2f}× local  CPU workers {c['workers']:.1f} s + driver {c['driver']:.1f} s + Ray's "
+            f"other processes {c['other']:.1f} s  (cluster start {r['cluster_start_s']:.1f} s, load {r['load']})"
         )
     lines.append(f"  tables equal: {out['tables_equal']}; load after {out['load_after']}")
     print("\n".join(lines), flush=True)

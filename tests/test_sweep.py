@@ -277,3 +277,21 @@ def test_train_front_options_of_the_ray_backend_need_it(capsys):
     for extra in (["--seeds", "0,1"], ["--address", "auto"], ["--workers", "2"]):
         assert main(["train-front", "--scenario", "di-formation", *extra]) == 2
         assert "given, but the backend is local: add --backend ray" in capsys.readouterr().err
+
+
+def test_without_pyarrow_or_ray_the_error_says_which_extra(tmp_path, monkeypatch, capsys):
+    spec = write(tmp_path, SPEC)
+    monkeypatch.setitem(sys.modules, "pyarrow", None)  # import pyarrow now raises ImportError
+    monkeypatch.setitem(sys.modules, "pyarrow.parquet", None)
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o")]) == 2
+    assert (
+        "etc-marl: error: etc-marl sweep writes Parquet and needs pyarrow: pip install pyarrow"
+        in capsys.readouterr().err
+    )
+    monkeypatch.setitem(sys.modules, "ray", None)
+    from etc_marl.sweep.extras import MissingSweepExtraError, import_ray
+
+    with pytest.raises(
+        MissingSweepExtraError, match=r"the ray backend needs the ray extra: pip install 'etc_marl\[ray\]'"
+    ):
+        import_ray()
