@@ -295,3 +295,17 @@ def test_without_pyarrow_or_ray_the_error_says_which_extra(tmp_path, monkeypatch
         MissingSweepExtraError, match=r"the ray backend needs the ray extra: pip install 'etc_marl\[ray\]'"
     ):
         import_ray()
+
+
+def test_scenario_files_are_read_relative_to_the_spec(tmp_path, monkeypatch):
+    pytest.importorskip("pyarrow")
+    from etc_marl import preset
+    from etc_marl.sweep import run_sweep
+
+    (tmp_path / "spec").mkdir()
+    preset("di-formation").replace(T=1.0).save(tmp_path / "spec" / "short.toml")
+    spec = write(tmp_path / "spec", 'scenario = "short.toml"\n[seeds]\ncount = 2\n[policies]\nperiodic = [5]\n')
+    monkeypatch.chdir(tmp_path)  # elsewhere than the spec's folder
+    t = rows(run_sweep(spec, tmp_path / "o", progress=False).table)
+    assert [r["scenario"] for r in t] == ["short.toml"] * 2  # as the spec names it
+    assert [r["num_slots"] for r in t] == [100, 100] and [r["messages"] for r in t] == [6 * 20] * 2

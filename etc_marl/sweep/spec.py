@@ -35,7 +35,6 @@ field, the value and what was expected.
 from __future__ import annotations
 
 import copy
-import dataclasses
 import hashlib
 import itertools
 import json
@@ -156,7 +155,7 @@ class SweepSpec:
         out = []
         names = list(self.grid)
         for sc_name in self.scenarios:
-            base_fam = as_family(sc_name)
+            base_fam = as_family(_resolve(sc_name, self.base))
             first = self.first_seed
             if first is None:
                 first = FAMILY_SEED if base_fam.random else HELD_OUT_SEED
@@ -235,10 +234,9 @@ def _scenarios(value: Any, base: Path) -> list[str]:
         where = "scenario" if not isinstance(value, list) else f"scenario[{i}]"
         if not isinstance(item, str) or not item:
             raise _err(where, item, "a preset, a family or a .json/.toml file name")
-        is_file = item.endswith((".json", ".toml"))
-        out.append(str((base / item).resolve()) if is_file else item)
+        out.append(item)
         try:
-            as_family(out[-1])
+            as_family(_resolve(item, base))
         except ScenarioError as err:
             if err.field == "scenario":
                 raise _err(where, item, err.expected) from None
@@ -246,6 +244,12 @@ def _scenarios(value: Any, base: Path) -> list[str]:
     if len(set(out)) != len(out):
         raise _err("scenario", value, "each scenario once")
     return out
+
+
+def _resolve(name: str, base: Path) -> str:
+    """A scenario as :func:`~etc_marl.analysis.family_compare.as_family` reads it: a file relative to the spec's
+    folder (the table and the batch keys keep the name as the spec gives it)."""
+    return str(base / name) if name.endswith((".json", ".toml")) else name
 
 
 def _int(where: str, x: Any, lo: int) -> int:
@@ -375,8 +379,3 @@ def variant_columns(spec: SweepSpec) -> dict[str, str]:
         else:
             out[k] = "json"
     return out
-
-
-def replace_count(spec: SweepSpec, count: int) -> SweepSpec:
-    """The same sweep on ``count`` seeds (tests and benchmarks)."""
-    return dataclasses.replace(spec, count=count, per_batch=min(spec.per_batch, count), _variants=None)
