@@ -251,7 +251,9 @@ def test_bad_files_and_options(tmp_path, capsys):
     with pytest.raises(ValueError, match="address: got 'auto', but the backend is 'local'"):
         run_sweep(spec, tmp_path / "o", address="auto")
     with pytest.raises(ValueError, match="workers: got 0"):
-        run_sweep(spec, tmp_path / "o", workers=0)
+        run_sweep(spec, tmp_path / "o", backend="ray", workers=0)
+    with pytest.raises(ValueError, match="workers: got 2, but the backend is 'local'"):
+        run_sweep(spec, tmp_path / "o", workers=2)
     assert main(["sweep", str(spec), "--backend", "spark"]) == 2
     assert "invalid choice: 'spark'" in capsys.readouterr().err
     assert main(["sweep", str(spec), "--resume", "--force"]) == 2

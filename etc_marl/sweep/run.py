@@ -130,6 +130,8 @@ def run_sweep(
         raise ValueError(f"address: got {address!r}, but the backend is {backend!r}: an address needs backend 'ray'")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ValueError(f"workers: got {workers!r}, expected an integer >= 1")
+    if workers is not None and backend != "ray":
+        raise ValueError(f"workers: got {workers!r}, but the backend is {backend!r}: workers need backend 'ray'")
     if resume and force:
         raise ValueError("force: given with resume, expected one of them (resume finishes a sweep, force restarts it)")
     pa, pq = import_pyarrow()
