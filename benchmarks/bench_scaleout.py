@@ -3,6 +3,8 @@
 Sections (``--sections``, comma-separated; each a function ``section_NAME(args) -> dict`` in :data:`SECTIONS`,
 so that other sections — RLlib, TorchRL — sit beside these):
 
+* ``rllib`` and ``torchrl`` — in ``bench_scaleout_rl.py`` (its docstring): RLlib PPO env-steps/s at 0 and 2
+  env runners; TorchRL's native batched env against its PettingZoo wrapper, and BenchMARL's MAPPO on it.
 * ``sweep`` — one sweep (:data:`SWEEP_SPEC`: the DI formation family, 6 policy points × 40 draws in batches of
   10) run by ``etc-marl sweep``'s local backend and by its Ray backend on a local cluster of 1 and 2 workers,
   in one run, each into a fresh folder; episodes/s over the sweep's wall time (cluster start apart), the
@@ -15,7 +17,8 @@ CPU seconds are given beside the wall times: Ray's workers run in a session of t
 autogroup scheduler shares the cores with as one more group, so on a loaded machine their wall time says as
 much about the scheduler as about Ray.
 
-Run: ``python benchmarks/bench_scaleout.py [--sections sweep] [--draws 40] [--json]`` (needs the ray extra).
+Run: ``python benchmarks/bench_scaleout.py [--sections sweep,rllib,torchrl] [--draws 40] [--quick] [--json]``
+(sweep and rllib need the ray extra, torchrl the torchrl extra; a section whose library is missing says so).
 The machine's load average is printed before and after each section: other jobs lower every figure, and two
 workers cannot beat one by more than the cores left free.
 """
@@ -23,6 +26,7 @@ workers cannot beat one by more than the cores left free.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import math
 import os
@@ -31,6 +35,8 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
+
+from bench_scaleout_rl import rllib_section, torchrl_section  # beside this file (run as a script)
 
 SWEEP_SPEC = """
 name = "bench-scaleout"
@@ -76,6 +82,8 @@ def descendants_cpu() -> dict[str, float]:
 
 def section_sweep(args: argparse.Namespace) -> dict:
     """Local against Ray with 1 and 2 workers, on one sweep (module docstring)."""
+    if importlib.util.find_spec("ray") is None or importlib.util.find_spec("pyarrow") is None:
+        return {"skipped": "ray or pyarrow is not installed: pip install 'etc_marl[ray]'"}
     import ray
 
     from etc_marl.sweep import run_sweep
@@ -140,13 +148,18 @@ def section_sweep(args: argparse.Namespace) -> dict:
 
 
 #: the sections, in the order they run; add yours here
-SECTIONS: dict[str, Callable[[argparse.Namespace], dict]] = {"sweep": section_sweep}
+SECTIONS: dict[str, Callable[[argparse.Namespace], dict]] = {
+    "sweep": section_sweep,
+    "rllib": rllib_section,  # bench_scaleout_rl.py: RLlib PPO at 0 and 2 env runners
+    "torchrl": torchrl_section,  # bench_scaleout_rl.py: the native TorchRL env against the wrapper, MAPPO
+}
 
 
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--sections", default=",".join(SECTIONS), help=f"comma-separated, from {', '.join(SECTIONS)}")
     p.add_argument("--draws", type=int, default=40, help="sweep: draws per policy point")
+    p.add_argument("--quick", action="store_true", help="rllib, torchrl: fewer timed iterations and repeats")
     p.add_argument("--json", action="store_true", help="print the results as one JSON object at the end")
     args = p.parse_args(argv)
     names = [s for s in args.sections.split(",") if s]
@@ -154,7 +167,11 @@ def main(argv: list[str] | None = None) -> dict:
     if bad:
         p.error(f"--sections: got {bad[0]!r}, expected names from {list(SECTIONS)}")
     print(f"{platform.machine()}, nproc {os.cpu_count()}, Python {platform.python_version()}, load {load()}")
-    results = {name: SECTIONS[name](args) for name in names}
+    results = {}
+    for name in names:
+        results[name] = SECTIONS[name](args)
+        if "skipped" in results[name]:
+            print(f"{name}: skipped ({results[name]['skipped']})")
     if args.json:
         print(json.dumps(results, indent=1))
     return results
