@@ -221,3 +221,58 @@ def test_train_family_cli_runs_the_recipe_and_refuses_a_plain_scenario(tmp_path,
     assert "policy written to" in capsys.readouterr().out
     assert main(["train-family", "--scenario", "di-formation", "--out", str(tmp_path / "x")]) == 2
     assert "train-family takes a family" in capsys.readouterr().err
+
+
+def test_since_rule_is_periodic_on_the_agents_own_clock_and_starts_the_search(tmp_path):
+    from etc_marl.baselines import Periodic
+    from etc_marl.core.observation import OBS_DIM
+    from etc_marl.learning.evolution import EvolutionConfig, evaluate_population, evolve, flatten, since_rule
+
+    fam = small_family(T=0.4)
+    seeds = [3, 4]
+    scs = fam.draws(seeds)
+    for K, hidden in ((3, (6,)), (7, (6, 5))):
+        sizes = [OBS_DIM, *hidden, 1]
+        w = flatten(since_rule(sizes, K, np.random.default_rng(1)))
+        got = evaluate_population(w[None], sizes, scs, seeds)
+        want = run_draws(Periodic(K), scs, seeds)
+        np.testing.assert_array_equal(got["messages"][0], [r.messages for r in want])
+        np.testing.assert_array_equal(got["P_T"][0], [r.P_T for r in want])
+    cfg = EvolutionConfig(generations=1, population=1, draws=1, pool=2, validation_draws=1, init_period=4, hidden=(5,))
+    pol = evolve(fam, tmp_path / "s", cfg, log=None)
+    assert pol.layers[0][0].shape == (5, OBS_DIM)
+    with pytest.raises(ValueError, match="init_period: got 1"):
+        EvolutionConfig(init_period=1)
+    with pytest.raises(ValueError, match="init_period: got 4 beside init"):
+        EvolutionConfig(init_period=4, init="x.npz")
+
+
+def test_eta_mode_search_starts_at_the_analytic_trigger_and_exports_an_eta_policy(tmp_path):
+    from etc_marl.baselines import AnalyticTrigger
+    from etc_marl.learning.evolution import EvolutionConfig, evaluate_population, evolve, initial_weights
+
+    fam = small_family(T=0.3)
+    cfg = EvolutionConfig(
+        generations=1, population=1, draws=1, pool=2, validation_draws=1, hidden=(4,), action_mode="eta", init_eta=2.5
+    )
+    sizes, w = initial_weights(cfg)
+    scs, seeds = fam.draws([7, 8]), [7, 8]
+    # the start is Theorem 1's condition at η = 2.5 on every draw, bit for bit
+    got, want = (
+        evaluate_population(w[None], sizes, scs, seeds, cfg.eta_max),
+        run_draws(AnalyticTrigger(2.5), scs, seeds),
+    )
+    np.testing.assert_array_equal(got["messages"][0], [r.messages for r in want])
+    np.testing.assert_array_equal(got["P_T"][0], [r.P_T for r in want])
+    # one generation later it still loads and runs as an eta-mode LearnedPolicy, sampled or not
+    pol = evolve(fam, tmp_path / "e", cfg, log=None)
+    assert pol.action_mode == "eta" and pol.eta_max == 10.0
+    assert np.isfinite(run_draws(LearnedPolicy(pol.path, deterministic=False), scs[:1], seeds[:1])[0].P_T)
+    with pytest.raises(ValueError, match="action_mode: got 'both'"):
+        EvolutionConfig(action_mode="both")
+    with pytest.raises(ValueError, match="init_eta: got 20"):
+        EvolutionConfig(action_mode="eta", init_eta=20.0)
+    with pytest.raises(ValueError, match="expected 'broadcast' \\(action_mode\\)"):
+        evolve(
+            fam, tmp_path / "x", EvolutionConfig(**{**cfg.__dict__, "action_mode": "broadcast", "init": str(pol.path)})
+        )

@@ -182,10 +182,11 @@ class _Student:
         return z[..., 1] > z[..., 0]
 
 
-def export_student(layers, path: str | Path, meta: dict) -> Path:
-    """Write the student as ``path`` (.npz) + sidecar (.json), loadable by LearnedPolicy."""
+def export_student(layers, path: str | Path, meta: dict, extra: dict | None = None) -> Path:
+    """Write the student as ``path`` (.npz) + sidecar (.json), loadable by LearnedPolicy (``extra``: more
+    arrays, e.g. an eta-mode policy's ``log_std``; ``meta`` may override the sidecar's action_mode)."""
     path = Path(path).with_suffix(".npz")
-    arrays = {}
+    arrays = dict(extra or {})
     for k, (W, b) in enumerate(layers):
         arrays[f"W{k}"], arrays[f"b{k}"] = W, b
     atomic_write(path, lambda fh: np.savez(fh, **arrays))

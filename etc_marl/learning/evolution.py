@@ -43,6 +43,7 @@ import numpy as np
 
 from etc_marl.analysis.family_compare import as_family, batches
 from etc_marl.baselines.learned import LearnedPolicy
+from etc_marl.core.action_maps import eta_from_action
 from etc_marl.core.metrics import p_tail
 from etc_marl.core.observation import OBS_DIM, local_observations
 from etc_marl.core.simulator import BatchSimulator
@@ -56,6 +57,9 @@ __all__ = ["EVOLUTION_SEED", "VALIDATION_SEED", "EvolutionConfig", "evaluate_pop
 EVOLUTION_SEED = 3_000_000
 VALIDATION_SEED = 900_000
 OBJECTIVES = ("periodic", "tradeoff")
+ACTION_MODES = ("broadcast", "eta")
+#: the exported eta-mode policy's log σ: the search is deterministic, so the policy's sampling is its mean
+LOG_STD_ETA = -30.0
 
 
 @dataclass
@@ -76,12 +80,31 @@ class EvolutionConfig:
     validation_draws: int = 16
     seed: int = 0
     init: str | None = None  # a LearnedPolicy .npz (broadcast mode) to start from, e.g. a DAgger student
+    init_period: int | None = None  # without init: start from "broadcast when K slots passed since my last" (D44)
+    action_mode: str = "broadcast"  # "eta": the policy sets agent i's Theorem 1 threshold η each slot (D45)
+    eta_max: float = 10.0  # "eta": η ∈ [0, eta_max], from the unit output a ∈ [−1, 1] (clipped)
+    init_eta: float = 1.25  # "eta" without init: start from the constant η (the analytic trigger at that η)
 
     def __post_init__(self) -> None:
+        k = self.init_period
+        if k is not None and (isinstance(k, bool) or not isinstance(k, int) or k < 2):
+            raise ValueError(f"init_period: got {k!r}, expected None or an integer >= 2 (slots)")
+        if k is not None and self.init is not None:
+            raise ValueError(f"init_period: got {k!r} beside init {self.init!r}, expected one start only")
         if self.max_error is not None and not (
             isinstance(self.max_error, int | float) and math.isfinite(self.max_error) and self.max_error >= 1
         ):
             raise ValueError(f"max_error: got {self.max_error!r}, expected None or a number >= 1 (× always's P)")
+        if self.action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode: got {self.action_mode!r}, expected one of {ACTION_MODES}")
+        if self.action_mode == "eta" and self.init_period is not None:
+            raise ValueError(f"init_period: got {self.init_period!r}, expected None in the eta action mode")
+        ok = isinstance(self.eta_max, int | float) and not isinstance(self.eta_max, bool) and self.eta_max > 0
+        if not ok or not math.isfinite(self.eta_max):
+            raise ValueError(f"eta_max: got {self.eta_max!r}, expected a finite number > 0")
+        ok = isinstance(self.init_eta, int | float) and not isinstance(self.init_eta, bool)
+        if not ok or not 0.0 <= self.init_eta <= self.eta_max:
+            raise ValueError(f"init_eta: got {self.init_eta!r}, expected a number in [0, eta_max = {self.eta_max}]")
         if self.objective not in OBJECTIVES:
             raise ValueError(f"objective: got {self.objective!r}, expected one of {OBJECTIVES}")
         for name in ("generations", "population", "draws", "validate_every", "validation_draws", "pool"):
@@ -125,10 +148,16 @@ def _two_logits(layers):
 
 # -- evaluation -------------------------------------------------------------------------------------------
 def evaluate_population(
-    weights: np.ndarray, sizes: Sequence[int], scenarios: Sequence[Scenario], seeds: Sequence[int]
+    weights: np.ndarray,
+    sizes: Sequence[int],
+    scenarios: Sequence[Scenario],
+    seeds: Sequence[int],
+    eta_max: float | None = None,
 ) -> dict[str, np.ndarray]:
     """Run every copy ``weights[c]`` [C, P] on every draw (``scenarios[d]`` on ``seeds[d]``), one episode each.
 
+    The copy's one output z decides: broadcast when z > 0, or — with ``eta_max`` (the eta mode) — z is the
+    unit action of agent i's threshold η = (clip(z, −1, 1) + 1)·eta_max/2 in Theorem 1's condition.
     Returns messages, P_T and P_tail, each [C, D], and the agent-steps run. Copies of one draw share its
     seed, so they meet the same perturbations."""
     C, D = weights.shape[0], len(scenarios)
@@ -156,7 +185,8 @@ def evaluate_population(
                 x = np.tanh(np.matmul(x, W) + b[:, None, :])
             W, b = layers_t[-1]
             z = np.matmul(x, W)[..., 0] + b[:, None, 0]
-            sim.step((z > 0.0) & live[:, None], active=live)
+            send = z > 0.0 if eta_max is None else sim.trigger(eta=eta_from_action(z, eta_max, unit=True))
+            sim.step(send & live[:, None], active=live)
             P[k, live] = sim.P[live]
             sent[live] += sim.delivered[live].sum(axis=1)
             steps += int(live.sum()) * sim.N
@@ -236,10 +266,82 @@ def _always(scenarios, seeds):
     }
 
 
+#: the since-rule's gains: hidden unit 0 is tanh(SINCE_GAIN·(x_since − c)), the logit OUT_GAIN times it
+SINCE_GAIN = 4.0
+OUT_GAIN = 10.0
+
+
+def since_rule(sizes: Sequence[int], period: int, rng: np.random.Generator) -> list[tuple[np.ndarray, np.ndarray]]:
+    """An MLP of ``sizes`` (one logit) that is the local rule "broadcast when ``period`` slots have passed since
+    my last broadcast" — periodic(``period``) written on agent i's own clock (the observation's ``since``,
+    symlog), D44. Hidden unit 0 carries the rule; the other units' input weights are drawn from ``rng``
+    (scale 1/√fan-in) and their output weights are 0, so they start silent and the search can bring the
+    rest of the observation in. The threshold sits halfway (in symlog) between since = period − 2 and
+    period − 1: a decision at since = period − 1 (period slots after the last broadcast) sends."""
+    from etc_marl.core.observation import SLICES
+
+    if len(sizes) < 3 or sizes[-1] != 1:
+        raise ValueError(f"hidden: got {list(sizes[1:-1])}, expected at least one hidden layer for the since-rule")
+    layers = []
+    for a, b in zip(sizes[:-1], sizes[1:], strict=True):
+        layers.append([rng.normal(0.0, 1.0 / math.sqrt(a), (b, a)), np.zeros(b)])
+    j = SLICES["since"].start
+    c = 0.5 * (math.log1p(period - 2) + math.log1p(period - 1))
+    W0, b0 = layers[0]
+    W0[0] = 0.0
+    W0[0, j] = SINCE_GAIN
+    b0[0] = -SINCE_GAIN * c
+    for W, b in layers[1:-1]:  # deeper layers pass unit 0 on (tanh of a saturated unit keeps its sign)
+        W[0] = 0.0
+        W[0, 0] = 3.0
+        b[0] = 0.0
+    W, b = layers[-1]
+    W[:] = 0.0
+    W[0, 0] = OUT_GAIN
+    b[:] = 0.0
+    return [(W, b) for W, b in layers]
+
+
 def _centred_ranks(x: np.ndarray) -> np.ndarray:
     r = np.empty(x.size)
     r[np.argsort(x, kind="stable")] = np.arange(x.size)
     return r / (x.size - 1) - 0.5
+
+
+def initial_weights(cfg: EvolutionConfig) -> tuple[list[int], np.ndarray]:
+    """The search's start (layer sizes, flat parameters): ``init``'s policy, the since-rule (``init_period``),
+    the analytic trigger at ``init_eta`` (eta mode) or a random MLP of ``hidden`` (seeded by ``seed``)."""
+    eta = cfg.action_mode == "eta"
+    if cfg.init is not None:
+        init = LearnedPolicy(cfg.init)
+        if init.action_mode != cfg.action_mode:
+            raise ValueError(
+                f"init: {cfg.init} is an {init.action_mode!r}-mode policy, expected {cfg.action_mode!r} (action_mode)"
+            )
+        if eta and (init.eta_max != cfg.eta_max or init.meta.get("eta_action") != "unit"):
+            raise ValueError(
+                f"init: {cfg.init} maps its action onto η ∈ [0, {init.eta_max}] ({init.meta.get('eta_action')!r}), "
+                f"expected the unit map onto [0, {cfg.eta_max}] (eta_max)"
+            )
+        layers = init.layers if eta else _one_logit(init.layers)
+        sizes = [OBS_DIM, *[W.shape[0] for W, _ in layers]]
+        w = flatten(layers)
+    elif cfg.init_period is not None:
+        sizes = [OBS_DIM, *cfg.hidden, 1]
+        w = flatten(since_rule(sizes, cfg.init_period, np.random.default_rng([cfg.seed, 0x1A17])))
+    else:
+        sizes = [OBS_DIM, *cfg.hidden, 1]
+        rng0 = np.random.default_rng([cfg.seed, 0x1A17])
+        w = np.concatenate(
+            [
+                np.concatenate([rng0.normal(0, 1 / math.sqrt(a), a * b), np.zeros(b)])
+                for a, b in zip(sizes[:-1], sizes[1:], strict=True)
+            ]
+        )
+        if eta:  # the analytic trigger at init_eta: the head's weights 0, its bias the unit action of init_eta
+            w[-(sizes[-2] + 1) :] = 0.0
+            w[-1] = 2.0 * cfg.init_eta / cfg.eta_max - 1.0
+    return sizes, w
 
 
 def evolve(
@@ -256,26 +358,16 @@ def evolve(
         # the same run, perhaps extended: everything but the number of generations must agree
         old = json.loads(conf_file.read_text())
         old["config"]["generations"] = cfg.generations
+        # a run written before a field existed ran at that field's default
+        defaults = json.loads(json.dumps(asdict(EvolutionConfig())))
+        old["config"] = {**{k: defaults[k] for k in conf["config"] if k not in old["config"]}, **old["config"]}
         if old != conf:
             raise ValueError(f"out: {out} holds a run with another family or config; use another folder")
     atomic_write(conf_file, json.dumps(conf, indent=2))
-    if cfg.init is not None:
-        init = LearnedPolicy(cfg.init)
-        if init.action_mode != "broadcast":
-            raise ValueError(f"init: {cfg.init} is an {init.action_mode!r}-mode policy, expected 'broadcast'")
-        layers = _one_logit(init.layers)
-        sizes = [OBS_DIM, *[W.shape[0] for W, _ in layers]]
-        w = flatten(layers)
-    else:
-        sizes = [OBS_DIM, *cfg.hidden, 1]
-        rng0 = np.random.default_rng([cfg.seed, 0x1A17])
-        w = np.concatenate(
-            [
-                np.concatenate([rng0.normal(0, 1 / math.sqrt(a), a * b), np.zeros(b)])
-                for a, b in zip(sizes[:-1], sizes[1:], strict=True)
-            ]
-        )
+    eta = cfg.action_mode == "eta"
+    sizes, w = initial_weights(cfg)
     state_file = out / "state.npz"
+    run_eta = cfg.eta_max if eta else None
     m = np.zeros_like(w)
     v = np.zeros_like(w)
     gen0, best_w, best_cost, steps = 0, w.copy(), math.inf, 0
@@ -318,7 +410,7 @@ def evolve(
             scs = fam.draws(seeds)
         eps = gen_rng.standard_normal((cfg.population, w.size))
         cands = np.concatenate([w[None], w + cfg.sigma * eps, w - cfg.sigma * eps])
-        res = evaluate_population(cands, sizes, scs, seeds)
+        res = evaluate_population(cands, sizes, scs, seeds, run_eta)
         steps += res["agent_steps"]
         cost = cost_of(res, front, cols) if periodic else cost_of(res, _always(scs, seeds))
         ok = np.isfinite(cost)
@@ -338,7 +430,7 @@ def evolve(
             "wall_s": round(time.perf_counter() - t0, 1),
         }
         if (g + 1) % cfg.validate_every == 0 or g + 1 == cfg.generations:
-            val = evaluate_population(w[None], sizes, val_sc, val_seeds)
+            val = evaluate_population(w[None], sizes, val_sc, val_seeds, run_eta)
             steps += val["agent_steps"]
             vc = float((cost_of(val, val_front, np.arange(len(val_sc))) if periodic else cost_of(val, val_ref))[0])
             row["validation_cost"] = vc
@@ -354,5 +446,10 @@ def evolve(
         "agent_steps": steps,
         "wall_seconds_last_session": round(time.perf_counter() - t0, 1),
     }
-    path = export_student(_two_logits(unflatten(best_w, sizes)), out / "policy.npz", meta)
+    if eta:  # the mean η as LearnedPolicy's eta head (unit map); a vanishing log_std: sampling is the mean
+        meta.update(action_mode="eta", eta_max=float(cfg.eta_max), eta_action="unit")
+        arrays = {"log_std": np.array([LOG_STD_ETA])}
+        path = export_student(unflatten(best_w, sizes), out / "policy.npz", meta, arrays)
+    else:
+        path = export_student(_two_logits(unflatten(best_w, sizes)), out / "policy.npz", meta)
     return LearnedPolicy(path)

@@ -4,7 +4,8 @@ Two stages, each resumable in its own folder under ``out``:
 
 1. ``out/dagger/`` — the privileged lookahead teacher (:mod:`etc_marl.baselines.teacher`) distilled into a
    local MLP with DAgger (:mod:`etc_marl.learning.dagger`): a student that already broadcasts when the
-   transient calls for it. Skipped when ``init`` names a policy to start from.
+   transient calls for it. Skipped when ``init`` names a policy to start from, or ``init_period`` asks for
+   the since-rule (periodic on agent i's own clock, D44) as the start, or in the eta action mode (D45).
 2. ``out/evolution/`` — that student fine-tuned with the evolution strategy of
    :mod:`etc_marl.learning.evolution` on the family's own yardstick: on each training draw, its messages
    against those the periodic schedule as good on that draw needs.
@@ -19,6 +20,7 @@ import json
 import shutil
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Literal
 
 from etc_marl.baselines.learned import LearnedPolicy
 from etc_marl.learning.dagger import DaggerConfig, distil
@@ -38,6 +40,14 @@ class FamilyTrainConfig:
     """seed of the training draws, the teacher's data and the search (the same seed gives the same policy)"""
     init: str | None = None
     """a broadcast-mode policy .npz to fine-tune instead of distilling the teacher first"""
+    init_period: int | None = None
+    """start the search from the local rule "broadcast K slots after my last broadcast" (periodic(K) on agent
+    i's own clock) instead of the teacher's student (D44; default: the student)"""
+    action_mode: Literal["broadcast", "eta"] = "broadcast"
+    """"eta": the policy sets agent i's Theorem 1 threshold η each slot, searched from the analytic trigger
+    at init_eta (no teacher stage; D45)"""
+    init_eta: float = 1.25
+    """the eta mode's start: Theorem 1's condition at this η on every agent"""
     kappa: float = 0.01
     """the teacher's κ: a message must lower the team's lookahead P by this fraction"""
     horizon: int = 40
@@ -84,11 +94,14 @@ class FamilyTrainConfig:
             lr=self.lr,
             seed=self.seed,
             init=init,
+            init_period=self.init_period,
+            action_mode=self.action_mode,
+            init_eta=self.init_eta,
         )
 
     def __post_init__(self) -> None:
         self.dagger()  # each stage validates its own fields, naming them
-        self.evolution(self.init or "")
+        self.evolution(self.init or ("" if self.init_period is None else None))
 
 
 def train_family(family_spec, cfg: FamilyTrainConfig | None = None, log=print) -> LearnedPolicy:
@@ -101,7 +114,7 @@ def train_family(family_spec, cfg: FamilyTrainConfig | None = None, log=print) -
     out = Path(cfg.out or f"results/train-{path_component(fam.name)}")
     out.mkdir(parents=True, exist_ok=True)
     init = cfg.init
-    if init is None:
+    if init is None and cfg.init_period is None and cfg.action_mode == "broadcast":
         student = distil(fam, out / "dagger", cfg.dagger(), log=log)
         init = str(student.path)
     policy = evolve(fam, out / "evolution", cfg.evolution(init), log=log)
@@ -109,7 +122,12 @@ def train_family(family_spec, cfg: FamilyTrainConfig | None = None, log=print) -
         shutil.copyfile(policy.path.with_suffix(suffix), (out / "policy").with_suffix(suffix))
     side = out / "policy.json"
     meta = json.loads(side.read_text())
-    meta["recipe"] = "family: dagger + evolution" if cfg.init is None else "family: evolution"
+    if cfg.init_period is not None:
+        meta["recipe"] = f"family: evolution from the since-rule (period {cfg.init_period})"
+    elif cfg.action_mode == "eta" and cfg.init is None:
+        meta["recipe"] = f"family: evolution of η from the analytic trigger (η = {cfg.init_eta:g})"
+    else:
+        meta["recipe"] = "family: dagger + evolution" if cfg.init is None else "family: evolution"
     meta["family_config"] = asdict(cfg)
     atomic_write(side, json.dumps(meta, indent=2))
     return LearnedPolicy(out / "policy.npz")
