@@ -276,3 +276,35 @@ def test_eta_mode_search_starts_at_the_analytic_trigger_and_exports_an_eta_polic
         evolve(
             fam, tmp_path / "x", EvolutionConfig(**{**cfg.__dict__, "action_mode": "broadcast", "init": str(pol.path)})
         )
+
+
+def test_baselines_cost_is_the_log_ratio_to_the_cheapest_rule_as_good():
+    from etc_marl.learning.evolution import FRONT_KINDS, baseline_fronts, periodic_cost
+
+    # one draw: a periodic front (errors ∝ messages⁻¹) and a relative one twice as good at each budget
+    m = np.array([10.0, 100.0, 1000.0])
+    front = {
+        "messages": np.concatenate([m, m[:2]])[:, None],
+        "P_T": np.concatenate([100.0 / m, 50.0 / m[:2]])[:, None],
+        "P_tail": np.concatenate([200.0 / m, 100.0 / m[:2]])[:, None],
+        "diverged": np.zeros((5, 1), dtype=bool),
+        "kind": np.array([0, 0, 0, 1, 1]),
+    }
+    front["messages"][[2, 3, 4]] = front["messages"][[3, 4, 2]]  # rows in any order; always (1000) last
+    for k in ("P_T", "P_tail"):
+        front[k][[2, 3, 4]] = front[k][[3, 4, 2]]
+    front["kind"] = np.array([0, 0, 1, 1, 0])
+    res = {k: np.array([[v]]) for k, v in (("messages", 25.0), ("P_T", 1.0), ("P_tail", 2.0))}
+    res["diverged"] = np.array([[False]])
+    # periodic alone needs 100/1.02 messages for P_T 1, P_tail 2; the relative rule 50/1.02
+    c = periodic_cost(res, front, np.array([0]))[0]
+    assert c == pytest.approx(np.log(25.0 / (50.0 / 1.02)), rel=1e-9)
+    # a diverged baseline point does not count as as good
+    front["diverged"][2:4] = True
+    assert periodic_cost(res, front, np.array([0]))[0] == pytest.approx(np.log(25.0 / (100.0 / 1.02)), rel=1e-9)
+    # the real fronts: every rule's grid on each draw, always last
+    fam = small_family(T=0.3)
+    got = baseline_fronts(fam.draws([1, 2]), [1, 2])
+    assert got["messages"].shape[1] == 2 and got["kind"][-1] == FRONT_KINDS.index("periodic")
+    assert set(got["kind"]) == set(range(len(FRONT_KINDS)))
+    assert np.all(got["messages"][-1] >= got["messages"].max(axis=0))  # always sends the most

@@ -8,6 +8,9 @@ say that; an episodic, scale-free objective can. Two objectives, each a mean ove
   on draw d needs) — P(q,T) and P_tail within 2 %, interpolated log-log over never, the family's periods and
   always, run once for a fixed pool of training draws (``periodic_fronts``); with ``max_error`` a penalty
   holds the policy at P ≤ max_error × always's on each draw;
+* ``"baselines"``: the same against the cheapest of every deployable rule as good (periodic, relative, static,
+  analytic, dynamic; each interpolated along its knob, ``baseline_fronts``) — the comparison's own first
+  test (D43, D46), where periodic alone is not what a policy must beat (the ship: relative thresholds);
 * ``"tradeoff"``: log(m_d / m_d^always) + α · (log(P_T,d / P_T,d^always) + log(P_tail,d / P_tail,d^always)),
   α setting the point of the front (larger α buys lower P with more messages).
 
@@ -56,7 +59,7 @@ __all__ = ["EVOLUTION_SEED", "VALIDATION_SEED", "EvolutionConfig", "evaluate_pop
 
 EVOLUTION_SEED = 3_000_000
 VALIDATION_SEED = 900_000
-OBJECTIVES = ("periodic", "tradeoff")
+OBJECTIVES = ("periodic", "baselines", "tradeoff")
 ACTION_MODES = ("broadcast", "eta")
 #: the exported eta-mode policy's log σ: the search is deterministic, so the policy's sampling is its mean
 LOG_STD_ETA = -30.0
@@ -66,7 +69,7 @@ LOG_STD_ETA = -30.0
 class EvolutionConfig:
     """The recipe (each field a flag of ``etc-marl train --recipe evolution``)."""
 
-    objective: str = "periodic"  # "periodic": log(messages / periodic's as good), "tradeoff": C(w) with α
+    objective: str = "periodic"  # "periodic"/"baselines": log(messages / periodic's / any rule's as good), "tradeoff"
     alpha: float = 0.5  # "tradeoff": weight of log P (P_T and P_tail each) against log messages in C(w)
     pool: int = 48  # "periodic": the fixed training draws (periodic front run once), sampled per generation
     max_error: float | None = None  # "periodic": P_T and P_tail above this × always's on a draw are penalised
@@ -227,24 +230,68 @@ def periodic_fronts(scenarios: Sequence[Scenario], seeds: Sequence[int]) -> dict
     }
 
 
+#: the rules a "baselines" front holds, each one a front of its own (the comparison's grids, D43, random aside)
+FRONT_KINDS = ("periodic", "relative", "static", "analytic", "dynamic")
+
+
+def baseline_fronts(scenarios: Sequence[Scenario], seeds: Sequence[int]) -> dict[str, np.ndarray]:
+    """Each draw's fronts of every deployable rule the comparison judges a learned point against (D43, D46):
+    periodic (never, the family's periods and the sparse ones, always), relative (with the sparse σ), static,
+    analytic over η and dynamic over θ — messages, P_T, P_tail [Q, D] and ``kind`` [Q] (the index of the
+    rule in :data:`FRONT_KINDS`); "always" is the last row."""
+    from etc_marl.analysis.family_compare import (
+        FAMILY_PERIODS,
+        SPARSE_PERIODS,
+        SPARSE_RELATIVE_SIGMAS,
+        family_grid,
+        run_draws,
+    )
+    from etc_marl.baselines import Always, Never, Periodic, RelativeThreshold
+
+    names = [k for k in FRONT_KINDS if k != "periodic"]
+    shortest = min(sc.num_slots for sc in scenarios)
+    points = [("periodic", Never()), *(("periodic", Periodic(k)) for k in FAMILY_PERIODS if k < shortest)]
+    points += [("periodic", Periodic(k)) for k in SPARSE_PERIODS]
+    points += [(label.split(":")[0], make()) for label, make in family_grid(names, scenarios)[1:]]
+    points += [("relative", RelativeThreshold(v)) for v in SPARSE_RELATIVE_SIGMAS]
+    points.append(("periodic", Always()))
+    recs = [run_draws(p, list(scenarios), list(seeds)) for _, p in points]
+    return {
+        "messages": np.array([[r.messages for r in rs] for rs in recs], dtype=np.float64),
+        "P_T": np.array([[r.P_T for r in rs] for rs in recs]),
+        "P_tail": np.array([[r.P_tail for r in rs] for rs in recs]),
+        "diverged": np.array([[r.diverged for r in rs] for rs in recs]),
+        "kind": np.array([FRONT_KINDS.index(k) for k, _ in points]),
+    }
+
+
 def periodic_cost(res: dict, front: dict, cols: np.ndarray, max_error: float | None = None) -> np.ndarray:
     """Per copy [C]: the mean over draws of log(messages / the messages periodic needs to be as good on the
     draw) — P_T and P_tail each within RTOL (family_compare.periodic_budget, log-log between the schedules
     of ``front``'s columns ``cols``). A copy better than always on a draw is measured against always's
     messages; a diverged one costs +inf. With ``max_error``, 2·log(P/(max_error·P_always)) is added for each
     of P_T and P_tail above that level (the search is held at a useful point of the front instead of its
-    cheap end, where the ratio to periodic is easiest to win)."""
+    cheap end, where the ratio to periodic is easiest to win). A front with ``kind`` (:func:`baseline_fronts`)
+    is measured against the cheapest of its rules as good, each rule interpolated along its own knob (D46)."""
     from etc_marl.analysis.family_compare import RTOL, periodic_budget
 
     C, D = res["messages"].shape
     out = np.zeros((C, D))
+    kinds = None  # a "baselines" front: one row mask per rule
+    if "kind" in front:
+        kinds = [front["kind"] == k for k in np.unique(front["kind"])]
     for d, col in enumerate(cols):
         m, errs = front["messages"][:, col], np.stack([front["P_T"][:, col], front["P_tail"][:, col]])
         for c in range(C):
             if res["diverged"][c, d]:
                 out[c, d] = math.inf
                 continue
-            budget, _ = periodic_budget(m, errs, np.array([res["P_T"][c, d], res["P_tail"][c, d]]) * (1.0 + RTOL))
+            thresholds = np.array([res["P_T"][c, d], res["P_tail"][c, d]]) * (1.0 + RTOL)
+            if kinds is None:
+                budget, _ = periodic_budget(m, errs, thresholds)
+            else:  # the cheapest rule as good: each rule's front interpolated log-log, the fewest messages
+                ok = ~front["diverged"][:, col]
+                budget = min(periodic_budget(m[q & ok], errs[:, q & ok], thresholds)[0] for q in kinds)
             out[c, d] = math.log(res["messages"][c, d] / (budget if math.isfinite(budget) else m.max()))
             if max_error is not None:
                 for key in ("P_T", "P_tail"):
@@ -377,18 +424,26 @@ def evolve(
             gen0, best_w, best_cost, steps = int(z["gen"]), z["best_w"], float(z["best_cost"]), int(z["steps"])
     val_seeds = list(range(VALIDATION_SEED, VALIDATION_SEED + cfg.validation_draws))
     val_sc = fam.draws(val_seeds)
-    periodic = cfg.objective == "periodic"
+    periodic = cfg.objective in ("periodic", "baselines")
+    fronts = periodic_fronts if cfg.objective == "periodic" else baseline_fronts
     if periodic:
         pool_seeds = list(range(EVOLUTION_SEED + 100_000 * cfg.seed, EVOLUTION_SEED + 100_000 * cfg.seed + cfg.pool))
         pool_sc = fam.draws(pool_seeds)
-        front_file = out / "periodic_front.npz"
+        front_file = out / ("periodic_front.npz" if cfg.objective == "periodic" else "baseline_front.npz")
         if front_file.exists():
             with np.load(front_file) as z:
                 front = {k: z[k] for k in z.files}
         else:
-            front = periodic_fronts(pool_sc, pool_seeds)
+            front = fronts(pool_sc, pool_seeds)
             atomic_write(front_file, lambda fh: np.savez(fh, **front))
-        val_front = periodic_fronts(val_sc, val_seeds)
+        val_file = out / "validation_front.npz"  # kept too: a resumed run does not pay for it again
+        if cfg.objective == "baselines" and val_file.exists():
+            with np.load(val_file) as z:
+                val_front = {k: z[k] for k in z.files}
+        else:
+            val_front = fronts(val_sc, val_seeds)
+            if cfg.objective == "baselines":
+                atomic_write(val_file, lambda fh: np.savez(fh, **val_front))
     else:
         val_ref = _always(val_sc, val_seeds)
 

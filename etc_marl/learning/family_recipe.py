@@ -64,6 +64,9 @@ class FamilyTrainConfig:
     """training draws per generation, sampled from the pool"""
     pool: int = 64
     """training draws whose periodic fronts the evolution stage measures against"""
+    objective: Literal["periodic", "baselines"] = "periodic"
+    """the search's yardstick on each training draw: the periodic schedule as good, or the cheapest of every
+    deployable rule as good (periodic, relative, static, analytic, dynamic; D46)"""
     max_error: float | None = None
     """hold the policy at P_T, P_tail ≤ this × always-broadcast's on each draw (penalised above; default: none)"""
     sigma: float = 0.05
@@ -84,7 +87,7 @@ class FamilyTrainConfig:
 
     def evolution(self, init: str) -> EvolutionConfig:
         return EvolutionConfig(
-            objective="periodic",
+            objective=self.objective,
             generations=self.generations,
             population=self.population,
             draws=self.draws,
