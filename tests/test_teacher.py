@@ -308,3 +308,21 @@ def test_baselines_cost_is_the_log_ratio_to_the_cheapest_rule_as_good():
     assert got["messages"].shape[1] == 2 and got["kind"][-1] == FRONT_KINDS.index("periodic")
     assert set(got["kind"]) == set(range(len(FRONT_KINDS)))
     assert np.all(got["messages"][-1] >= got["messages"].max(axis=0))  # always sends the most
+
+
+def test_recipe_refines_against_every_rule_from_the_since_rule_and_never_ends_worse_than_its_start(tmp_path):
+    from etc_marl.learning.family_recipe import FamilyTrainConfig, train_family
+
+    cfg = FamilyTrainConfig(
+        out=str(tmp_path / "r"), init_period=3, refine_generations=1, generations=1, population=1, draws=1, pool=2
+    )
+    pol = train_family(small_family(T=0.3), cfg, log=None)
+    assert not (tmp_path / "r" / "dagger").exists()  # the since-rule start needs no teacher
+    rows = [json.loads(line) for line in (tmp_path / "r" / "refine" / "progress.jsonl").read_text().splitlines()]
+    assert rows[0]["generation"] == -1  # the refinement's start is validated first
+    start_cost = rows[0]["validation_cost"]
+    assert pol.meta["validation_cost"] <= start_cost
+    assert pol.meta["recipe"] == "family: evolution from the since-rule (period 3) + refinement against every rule"
+    assert pol.meta["evolution"]["objective"] == "baselines"
+    with pytest.raises(ValueError, match="refine_generations: got -1"):
+        FamilyTrainConfig(refine_generations=-1)

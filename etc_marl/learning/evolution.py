@@ -454,6 +454,12 @@ def evolve(
 
     t0 = time.perf_counter()
     b1, b2 = 0.9, 0.999
+    if gen0 == 0 and cfg.objective == "baselines" and cfg.init is not None:
+        # a refinement (D46): its start is a candidate too, so that it never returns worse than it began
+        val = evaluate_population(w[None], sizes, val_sc, val_seeds, run_eta)
+        steps += val["agent_steps"]
+        best_cost, best_w = float(cost_of(val, val_front, np.arange(len(val_sc)))[0]), w.copy()
+        log_progress(out, {"generation": -1, "validation_cost": best_cost, "agent_steps": steps}, log)
     for g in range(gen0, cfg.generations):
         gen_rng = np.random.default_rng([cfg.seed, g, 0xE5])
         if periodic:  # this generation's draws: a sample of the pool, whose periodic fronts are known

@@ -9,6 +9,10 @@ Two stages, each resumable in its own folder under ``out``:
 2. ``out/evolution/`` — that student fine-tuned with the evolution strategy of
    :mod:`etc_marl.learning.evolution` on the family's own yardstick: on each training draw, its messages
    against those the periodic schedule as good on that draw needs.
+3. ``out/refine/`` (with ``refine_generations``) — the search continued from stage 2's policy against the
+   cheapest of every deployable rule as good (D46). It must start past stage 2: from a student that is worse
+   than every rule, the search falls onto "never", which is its own cheapest rule as good (cost 0, a flat
+   plateau for the ranks).
 
 The policy is ``out/policy.npz`` + ``out/policy.json`` (the evolution stage's best on the validation
 draws), a :class:`etc_marl.baselines.learned.LearnedPolicy`: local observation only, any team size.
@@ -18,7 +22,7 @@ from __future__ import annotations
 
 import json
 import shutil
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Literal
 
@@ -67,6 +71,9 @@ class FamilyTrainConfig:
     objective: Literal["periodic", "baselines"] = "periodic"
     """the search's yardstick on each training draw: the periodic schedule as good, or the cheapest of every
     deployable rule as good (periodic, relative, static, analytic, dynamic; D46)"""
+    refine_generations: int = 0
+    """a third stage (OUT/refine/): that many more generations from the second stage's policy against the
+    cheapest of every deployable rule as good (objective "baselines", D46); 0: none"""
     max_error: float | None = None
     """hold the policy at P_T, P_tail ≤ this × always-broadcast's on each draw (penalised above; default: none)"""
     sigma: float = 0.05
@@ -85,7 +92,7 @@ class FamilyTrainConfig:
             seed=self.seed,
         )
 
-    def evolution(self, init: str) -> EvolutionConfig:
+    def evolution(self, init: str | None, since: bool = True) -> EvolutionConfig:
         return EvolutionConfig(
             objective=self.objective,
             generations=self.generations,
@@ -97,12 +104,19 @@ class FamilyTrainConfig:
             lr=self.lr,
             seed=self.seed,
             init=init,
-            init_period=self.init_period,
+            init_period=self.init_period if since else None,
             action_mode=self.action_mode,
             init_eta=self.init_eta,
         )
 
+    def refine(self, init: str) -> EvolutionConfig:
+        """The third stage: the second's search continued against every rule (objective "baselines")."""
+        return replace(self.evolution(init, since=False), objective="baselines", generations=self.refine_generations)
+
     def __post_init__(self) -> None:
+        r = self.refine_generations
+        if isinstance(r, bool) or not isinstance(r, int) or r < 0:
+            raise ValueError(f"refine_generations: got {r!r}, expected an integer >= 0")
         self.dagger()  # each stage validates its own fields, naming them
         self.evolution(self.init or ("" if self.init_period is None else None))
 
@@ -121,6 +135,8 @@ def train_family(family_spec, cfg: FamilyTrainConfig | None = None, log=print) -
         student = distil(fam, out / "dagger", cfg.dagger(), log=log)
         init = str(student.path)
     policy = evolve(fam, out / "evolution", cfg.evolution(init), log=log)
+    if cfg.refine_generations > 0:
+        policy = evolve(fam, out / "refine", cfg.refine(str(policy.path)), log=log)
     for suffix in (".npz", ".json"):
         shutil.copyfile(policy.path.with_suffix(suffix), (out / "policy").with_suffix(suffix))
     side = out / "policy.json"
@@ -131,6 +147,8 @@ def train_family(family_spec, cfg: FamilyTrainConfig | None = None, log=print) -
         meta["recipe"] = f"family: evolution of η from the analytic trigger (η = {cfg.init_eta:g})"
     else:
         meta["recipe"] = "family: dagger + evolution" if cfg.init is None else "family: evolution"
+    if cfg.refine_generations > 0:
+        meta["recipe"] += " + refinement against every rule"
     meta["family_config"] = asdict(cfg)
     atomic_write(side, json.dumps(meta, indent=2))
     return LearnedPolicy(out / "policy.npz")
