@@ -302,6 +302,12 @@ def test_baselines_cost_is_the_log_ratio_to_the_cheapest_rule_as_good():
     # a diverged baseline point does not count as as good
     front["diverged"][2:4] = True
     assert periodic_cost(res, front, np.array([0]))[0] == pytest.approx(np.log(25.0 / (100.0 / 1.02)), rel=1e-9)
+    # the median over draws (the selection's statistic, select="baselines") against the mean
+    two = {k: np.concatenate([v, v], axis=-1) for k, v in front.items() if k != "kind"} | {"kind": front["kind"]}
+    r2 = {k: np.array([[25.0, 400.0]]) if k == "messages" else np.concatenate([v, v], axis=1) for k, v in res.items()}
+    per = [np.log(25.0 / (100.0 / 1.02)), np.log(400.0 / (100.0 / 1.02))]
+    assert periodic_cost(r2, two, np.array([0, 1]))[0] == pytest.approx(np.mean(per), rel=1e-9)
+    assert periodic_cost(r2, two, np.array([0, 1]), reduce="median")[0] == pytest.approx(np.median(per), rel=1e-9)
     # the real fronts: every rule's grid on each draw, always last
     fam = small_family(T=0.3)
     got = baseline_fronts(fam.draws([1, 2]), [1, 2])
@@ -316,6 +322,7 @@ def test_recipe_refines_against_every_rule_from_the_since_rule_and_never_ends_wo
     cfg = FamilyTrainConfig(
         out=str(tmp_path / "r"), init_period=3, refine_generations=1, generations=1, population=1, draws=1, pool=2
     )
+    cfg.select, cfg.validation_draws = "baselines", 2  # the kept generation chosen against every rule
     pol = train_family(small_family(T=0.3), cfg, log=None)
     assert not (tmp_path / "r" / "dagger").exists()  # the since-rule start needs no teacher
     rows = [json.loads(line) for line in (tmp_path / "r" / "refine" / "progress.jsonl").read_text().splitlines()]
@@ -324,5 +331,6 @@ def test_recipe_refines_against_every_rule_from_the_since_rule_and_never_ends_wo
     assert pol.meta["validation_cost"] <= start_cost
     assert pol.meta["recipe"] == "family: evolution from the since-rule (period 3) + refinement against every rule"
     assert pol.meta["evolution"]["objective"] == "baselines"
+    assert pol.meta["evolution"]["select"] == "baselines" and pol.meta["evolution"]["validation_draws"] == 2
     with pytest.raises(ValueError, match="refine_generations: got -1"):
         FamilyTrainConfig(refine_generations=-1)

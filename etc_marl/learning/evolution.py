@@ -61,6 +61,7 @@ EVOLUTION_SEED = 3_000_000
 VALIDATION_SEED = 900_000
 OBJECTIVES = ("periodic", "baselines", "tradeoff")
 ACTION_MODES = ("broadcast", "eta")
+SELECTIONS = ("objective", "baselines")
 #: the exported eta-mode policy's log σ: the search is deterministic, so the policy's sampling is its mean
 LOG_STD_ETA = -30.0
 
@@ -84,6 +85,7 @@ class EvolutionConfig:
     seed: int = 0
     init: str | None = None  # a LearnedPolicy .npz (broadcast mode) to start from, e.g. a DAgger student
     init_period: int | None = None  # without init: start from "broadcast when K slots passed since my last" (D44)
+    select: str = "objective"  # the validation score kept: the objective's, or "baselines" (D46: median vs every rule)
     action_mode: str = "broadcast"  # "eta": the policy sets agent i's Theorem 1 threshold η each slot (D45)
     eta_max: float = 10.0  # "eta": η ∈ [0, eta_max], from the unit output a ∈ [−1, 1] (clipped)
     init_eta: float = 1.25  # "eta" without init: start from the constant η (the analytic trigger at that η)
@@ -98,6 +100,10 @@ class EvolutionConfig:
             isinstance(self.max_error, int | float) and math.isfinite(self.max_error) and self.max_error >= 1
         ):
             raise ValueError(f"max_error: got {self.max_error!r}, expected None or a number >= 1 (× always's P)")
+        if self.select not in SELECTIONS:
+            raise ValueError(f"select: got {self.select!r}, expected one of {SELECTIONS}")
+        if self.select == "baselines" and self.objective == "tradeoff":
+            raise ValueError("select: got 'baselines', expected 'objective' with the tradeoff objective")
         if self.action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode: got {self.action_mode!r}, expected one of {ACTION_MODES}")
         if self.action_mode == "eta" and self.init_period is not None:
@@ -265,14 +271,17 @@ def baseline_fronts(scenarios: Sequence[Scenario], seeds: Sequence[int]) -> dict
     }
 
 
-def periodic_cost(res: dict, front: dict, cols: np.ndarray, max_error: float | None = None) -> np.ndarray:
+def periodic_cost(
+    res: dict, front: dict, cols: np.ndarray, max_error: float | None = None, reduce: str = "mean"
+) -> np.ndarray:
     """Per copy [C]: the mean over draws of log(messages / the messages periodic needs to be as good on the
     draw) — P_T and P_tail each within RTOL (family_compare.periodic_budget, log-log between the schedules
     of ``front``'s columns ``cols``). A copy better than always on a draw is measured against always's
     messages; a diverged one costs +inf. With ``max_error``, 2·log(P/(max_error·P_always)) is added for each
     of P_T and P_tail above that level (the search is held at a useful point of the front instead of its
     cheap end, where the ratio to periodic is easiest to win). A front with ``kind`` (:func:`baseline_fronts`)
-    is measured against the cheapest of its rules as good, each rule interpolated along its own knob (D46)."""
+    is measured against the cheapest of its rules as good, each rule interpolated along its own knob (D46).
+    ``reduce="median"``: the median over draws instead of the mean (the comparison's own statistic)."""
     from etc_marl.analysis.family_compare import RTOL, periodic_budget
 
     C, D = res["messages"].shape
@@ -297,7 +306,7 @@ def periodic_cost(res: dict, front: dict, cols: np.ndarray, max_error: float | N
                 for key in ("P_T", "P_tail"):
                     over = math.log(res[key][c, d] / (max_error * front[key][-1, col]))  # the last schedule: always
                     out[c, d] += 2.0 * max(0.0, over)
-    return out.mean(axis=1)
+    return np.median(out, axis=1) if reduce == "median" else out.mean(axis=1)
 
 
 def _always(scenarios, seeds):
@@ -437,12 +446,13 @@ def evolve(
             front = fronts(pool_sc, pool_seeds)
             atomic_write(front_file, lambda fh: np.savez(fh, **front))
         val_file = out / "validation_front.npz"  # kept too: a resumed run does not pay for it again
-        if cfg.objective == "baselines" and val_file.exists():
+        every_rule = "baselines" in (cfg.objective, cfg.select)
+        if every_rule and val_file.exists():
             with np.load(val_file) as z:
                 val_front = {k: z[k] for k in z.files}
         else:
-            val_front = fronts(val_sc, val_seeds)
-            if cfg.objective == "baselines":
+            val_front = (baseline_fronts if every_rule else periodic_fronts)(val_sc, val_seeds)
+            if every_rule:
                 atomic_write(val_file, lambda fh: np.savez(fh, **val_front))
     else:
         val_ref = _always(val_sc, val_seeds)
@@ -452,13 +462,19 @@ def evolve(
             return periodic_cost(res, ref_or_front, cols, cfg.max_error)
         return objective(res, ref_or_front, cfg.alpha)
 
+    def validation_cost(res) -> float:
+        if not periodic:
+            return float(objective(res, val_ref, cfg.alpha)[0])
+        reduce = "median" if cfg.select == "baselines" else "mean"
+        return float(periodic_cost(res, val_front, np.arange(len(val_sc)), cfg.max_error, reduce)[0])
+
     t0 = time.perf_counter()
     b1, b2 = 0.9, 0.999
     if gen0 == 0 and cfg.objective == "baselines" and cfg.init is not None:
         # a refinement (D46): its start is a candidate too, so that it never returns worse than it began
         val = evaluate_population(w[None], sizes, val_sc, val_seeds, run_eta)
         steps += val["agent_steps"]
-        best_cost, best_w = float(cost_of(val, val_front, np.arange(len(val_sc)))[0]), w.copy()
+        best_cost, best_w = validation_cost(val), w.copy()
         log_progress(out, {"generation": -1, "validation_cost": best_cost, "agent_steps": steps}, log)
     for g in range(gen0, cfg.generations):
         gen_rng = np.random.default_rng([cfg.seed, g, 0xE5])
@@ -493,7 +509,7 @@ def evolve(
         if (g + 1) % cfg.validate_every == 0 or g + 1 == cfg.generations:
             val = evaluate_population(w[None], sizes, val_sc, val_seeds, run_eta)
             steps += val["agent_steps"]
-            vc = float((cost_of(val, val_front, np.arange(len(val_sc))) if periodic else cost_of(val, val_ref))[0])
+            vc = validation_cost(val)
             row["validation_cost"] = vc
             if vc < best_cost:
                 best_cost, best_w = vc, w.copy()

@@ -71,6 +71,11 @@ class FamilyTrainConfig:
     objective: Literal["periodic", "baselines"] = "periodic"
     """the search's yardstick on each training draw: the periodic schedule as good, or the cheapest of every
     deployable rule as good (periodic, relative, static, analytic, dynamic; D46)"""
+    select: Literal["objective", "baselines"] = "objective"
+    """which generation is kept: the lowest objective on the validation draws, or ("baselines") the lowest
+    median log ratio to the cheapest of every deployable rule as good there (D46)"""
+    validation_draws: int = 16
+    """validation draws (900 000 + k) the kept generation is chosen on"""
     refine_generations: int = 0
     """a third stage (OUT/refine/): that many more generations from the second stage's policy against the
     cheapest of every deployable rule as good (objective "baselines", D46); 0: none"""
@@ -95,6 +100,8 @@ class FamilyTrainConfig:
     def evolution(self, init: str | None, since: bool = True) -> EvolutionConfig:
         return EvolutionConfig(
             objective=self.objective,
+            select=self.select,
+            validation_draws=self.validation_draws,
             generations=self.generations,
             population=self.population,
             draws=self.draws,
