@@ -196,6 +196,18 @@ def test_periodic_cost_is_the_log_ratio_to_the_periodic_schedule_as_good():
     # held at max_error × always's P: 2·log of the excess is added for each of P_T and P_tail
     capped = periodic_cost(res(50.0, 1.0, 2.0), front, cols, max_error=5.0)[0]
     assert capped == pytest.approx(c + 2 * np.log(1.0 / 0.5) + 2 * np.log(2.0 / 1.0), rel=1e-9)
+    # cap="mean": the penalty on the geometric mean over the draws (two draws, P_T/(5·always) = 2 and 1/8)
+    two = {k: np.concatenate([v, v], axis=1) for k, v in front.items()}
+    r2 = {k: np.concatenate([v, v], axis=1) for k, v in res(50.0, 1.0, 2.0).items()}
+    r2["P_T"] = np.array([[1.0, 1.0 / 16.0]])
+    r2["P_tail"] = np.array([[0.2, 0.2]])
+    plain = periodic_cost(r2, two, np.array([0, 0]))[0]
+    assert periodic_cost(r2, two, np.array([0, 0]), max_error=5.0, cap="mean")[0] == pytest.approx(plain, rel=1e-9)
+    r2["P_T"] = np.array([[1.0, 1.0]])
+    on_mean = periodic_cost(r2, two, np.array([0, 0]), max_error=5.0, cap="mean")[0]
+    assert on_mean == pytest.approx(periodic_cost(r2, two, np.array([0, 0]))[0] + 2 * np.log(2.0), rel=1e-9)
+    with pytest.raises(ValueError, match="cap: got 'each'"):
+        EvolutionConfig(cap="each")
     diverged = res(50.0, 1.0, 2.0)
     diverged["diverged"][0, 0] = True
     assert periodic_cost(diverged, front, cols)[0] == np.inf

@@ -62,6 +62,7 @@ VALIDATION_SEED = 900_000
 OBJECTIVES = ("periodic", "baselines", "tradeoff")
 ACTION_MODES = ("broadcast", "eta")
 SELECTIONS = ("objective", "baselines")
+CAPS = ("draw", "mean")
 #: the exported eta-mode policy's log σ: the search is deterministic, so the policy's sampling is its mean
 LOG_STD_ETA = -30.0
 
@@ -85,6 +86,7 @@ class EvolutionConfig:
     seed: int = 0
     init: str | None = None  # a LearnedPolicy .npz (broadcast mode) to start from, e.g. a DAgger student
     init_period: int | None = None  # without init: start from "broadcast when K slots passed since my last" (D44)
+    cap: str = "draw"  # max_error on each draw's P, or ("mean") on their geometric mean over the draws
     select: str = "objective"  # the validation score kept: the objective's, or "baselines" (D46: median vs every rule)
     action_mode: str = "broadcast"  # "eta": the policy sets agent i's Theorem 1 threshold η each slot (D45)
     eta_max: float = 10.0  # "eta": η ∈ [0, eta_max], from the unit output a ∈ [−1, 1] (clipped)
@@ -100,6 +102,8 @@ class EvolutionConfig:
             isinstance(self.max_error, int | float) and math.isfinite(self.max_error) and self.max_error >= 1
         ):
             raise ValueError(f"max_error: got {self.max_error!r}, expected None or a number >= 1 (× always's P)")
+        if self.cap not in CAPS:
+            raise ValueError(f"cap: got {self.cap!r}, expected one of {CAPS}")
         if self.select not in SELECTIONS:
             raise ValueError(f"select: got {self.select!r}, expected one of {SELECTIONS}")
         if self.select == "baselines" and self.objective == "tradeoff":
@@ -272,7 +276,12 @@ def baseline_fronts(scenarios: Sequence[Scenario], seeds: Sequence[int]) -> dict
 
 
 def periodic_cost(
-    res: dict, front: dict, cols: np.ndarray, max_error: float | None = None, reduce: str = "mean"
+    res: dict,
+    front: dict,
+    cols: np.ndarray,
+    max_error: float | None = None,
+    reduce: str = "mean",
+    cap: str = "draw",
 ) -> np.ndarray:
     """Per copy [C]: the mean over draws of log(messages / the messages periodic needs to be as good on the
     draw) — P_T and P_tail each within RTOL (family_compare.periodic_budget, log-log between the schedules
@@ -281,7 +290,9 @@ def periodic_cost(
     of P_T and P_tail above that level (the search is held at a useful point of the front instead of its
     cheap end, where the ratio to periodic is easiest to win). A front with ``kind`` (:func:`baseline_fronts`)
     is measured against the cheapest of its rules as good, each rule interpolated along its own knob (D46).
-    ``reduce="median"``: the median over draws instead of the mean (the comparison's own statistic)."""
+    ``reduce="median"``: the median over draws instead of the mean (the comparison's own statistic).
+    ``cap="mean"``: the max_error penalty is on the geometric mean of P/(max_error·P_always) over the draws
+    (2·log of its excess, for each of P_T and P_tail, added to the result) instead of on each draw."""
     from etc_marl.analysis.family_compare import RTOL, periodic_budget
 
     C, D = res["messages"].shape
@@ -302,11 +313,17 @@ def periodic_cost(
                 ok = ~front["diverged"][:, col]
                 budget = min(periodic_budget(m[q & ok], errs[:, q & ok], thresholds)[0] for q in kinds)
             out[c, d] = math.log(res["messages"][c, d] / (budget if math.isfinite(budget) else m.max()))
-            if max_error is not None:
+            if max_error is not None and cap == "draw":
                 for key in ("P_T", "P_tail"):
                     over = math.log(res[key][c, d] / (max_error * front[key][-1, col]))  # the last schedule: always
                     out[c, d] += 2.0 * max(0.0, over)
-    return np.median(out, axis=1) if reduce == "median" else out.mean(axis=1)
+    cost = np.median(out, axis=1) if reduce == "median" else out.mean(axis=1)
+    if max_error is not None and cap == "mean":
+        for key in ("P_T", "P_tail"):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                over = np.log(res[key] / (max_error * front[key][-1, cols][None, :])).mean(axis=1)
+            cost = cost + 2.0 * np.maximum(0.0, np.where(np.isfinite(over), over, np.inf))
+    return cost
 
 
 def _always(scenarios, seeds):
@@ -459,14 +476,14 @@ def evolve(
 
     def cost_of(res, ref_or_front, cols=None):
         if periodic:
-            return periodic_cost(res, ref_or_front, cols, cfg.max_error)
+            return periodic_cost(res, ref_or_front, cols, cfg.max_error, cap=cfg.cap)
         return objective(res, ref_or_front, cfg.alpha)
 
     def validation_cost(res) -> float:
         if not periodic:
             return float(objective(res, val_ref, cfg.alpha)[0])
         reduce = "median" if cfg.select == "baselines" else "mean"
-        return float(periodic_cost(res, val_front, np.arange(len(val_sc)), cfg.max_error, reduce)[0])
+        return float(periodic_cost(res, val_front, np.arange(len(val_sc)), cfg.max_error, reduce, cfg.cap)[0])
 
     t0 = time.perf_counter()
     b1, b2 = 0.9, 0.999

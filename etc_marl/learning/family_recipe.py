@@ -81,6 +81,8 @@ class FamilyTrainConfig:
     cheapest of every deployable rule as good (objective "baselines", D46); 0: none"""
     max_error: float | None = None
     """hold the policy at P_T, P_tail ≤ this × always-broadcast's on each draw (penalised above; default: none)"""
+    cap: Literal["draw", "mean"] = "draw"
+    """max_error holds each draw's P, or ("mean") the geometric mean of P/always over a generation's draws"""
     sigma: float = 0.05
     """the evolution strategy's perturbation (parameter units)"""
     lr: float = 0.03
@@ -107,6 +109,7 @@ class FamilyTrainConfig:
             draws=self.draws,
             pool=self.pool,
             max_error=self.max_error,
+            cap=self.cap,
             sigma=self.sigma,
             lr=self.lr,
             seed=self.seed,
