@@ -279,6 +279,10 @@ def test_eta_mode_search_starts_at_the_analytic_trigger_and_exports_an_eta_polic
     # one generation later it still loads and runs as an eta-mode LearnedPolicy, sampled or not
     pol = evolve(fam, tmp_path / "e", cfg, log=None)
     assert pol.action_mode == "eta" and pol.eta_max == 10.0
+    again = evolve(fam, tmp_path / "e2", cfg, log=None)  # the same seed, the same bits
+    for (W1, b1), (W2, b2) in zip(pol.layers, again.layers, strict=True):
+        np.testing.assert_array_equal(W1, W2)
+        np.testing.assert_array_equal(b1, b2)
     assert np.isfinite(run_draws(LearnedPolicy(pol.path, deterministic=False), scs[:1], seeds[:1])[0].P_T)
     with pytest.raises(ValueError, match="action_mode: got 'both'"):
         EvolutionConfig(action_mode="both")
