@@ -36,7 +36,7 @@ import numpy as np
 from etc_marl.analysis.family_compare import as_family, batches
 from etc_marl.baselines.learned import FORMAT, LearnedPolicy
 from etc_marl.baselines.teacher import LookaheadTeacher
-from etc_marl.core.observation import OBS_DIM, layout, local_observations
+from etc_marl.core.observation import OBS_DIM_ACK, layout, local_observations
 from etc_marl.core.simulator import BatchSimulator
 from etc_marl.envs.spaces import clip_observations
 from etc_marl.scenario import Scenario
@@ -92,7 +92,8 @@ def collect(
 ) -> tuple[np.ndarray, np.ndarray, dict]:
     """Run the draws (one episode each, seeds ``seeds``) with ``student`` deciding — the teacher when None, and
     the teacher with probability ``beta`` per decision (a stream seeded by ``seed``) — and label every
-    decision with the teacher's. Returns observations [M, OBS_DIM] float32, labels [M] bool and counts
+    decision with the teacher's. Returns observations [M, D] float32 (D = OBS_DIM, or OBS_DIM_ACK over a channel
+    with acknowledgements, D40), labels [M] bool and counts
     (messages sent, agent-steps)."""
     rng = np.random.default_rng([seed, 0xDA66E2])
     obs_all: list[np.ndarray] = []
@@ -112,7 +113,7 @@ def collect(
                 act = np.asarray(student(obs), dtype=bool).reshape(label.shape)
                 if beta > 0.0:
                     act = np.where(rng.random(act.shape) < beta, label, act)
-            obs_all.append(obs[live].reshape(-1, OBS_DIM))
+            obs_all.append(obs[live].reshape(-1, obs.shape[-1]))
             lab_all.append(label[live].reshape(-1))
             sim.step(act & live[:, None], active=live)
             messages += int(sim.delivered[live].sum())
@@ -131,7 +132,7 @@ def fit_student(obs: np.ndarray, labels: np.ndarray, cfg: DaggerConfig, init: li
 
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(1)
-    sizes = (OBS_DIM, *cfg.hidden)
+    sizes = (obs.shape[1], *cfg.hidden)  # OBS_DIM, or OBS_DIM_ACK with acknowledgements (D40)
     mods: list = []
     for a, b in zip(sizes[:-1], sizes[1:], strict=True):
         mods += [torch.nn.Linear(a, b), torch.nn.Tanh()]
@@ -189,7 +190,8 @@ def export_student(layers, path: str | Path, meta: dict) -> Path:
     for k, (W, b) in enumerate(layers):
         arrays[f"W{k}"], arrays[f"b{k}"] = W, b
     atomic_write(path, lambda fh: np.savez(fh, **arrays))
-    side = {"format": FORMAT, "activation": "tanh", "obs_layout": layout(), "action_mode": "broadcast", **meta}
+    ack = layers[0][0].shape[1] == OBS_DIM_ACK  # the layout its first layer reads: 1, or 2 with the ack field (D40)
+    side = {"format": FORMAT, "activation": "tanh", "obs_layout": layout(ack), "action_mode": "broadcast", **meta}
     atomic_write(path.with_suffix(".json"), json.dumps(side, indent=2))
     return path
 

@@ -44,7 +44,7 @@ import numpy as np
 from etc_marl.analysis.family_compare import as_family, batches
 from etc_marl.baselines.learned import LearnedPolicy
 from etc_marl.core.metrics import p_tail
-from etc_marl.core.observation import OBS_DIM, local_observations
+from etc_marl.core.observation import local_observations, obs_dim
 from etc_marl.core.simulator import BatchSimulator
 from etc_marl.envs.spaces import clip_observations
 from etc_marl.learning.dagger import export_student, log_progress, student_meta
@@ -121,6 +121,22 @@ def _one_logit(layers):
 def _two_logits(layers):
     W, b = layers[-1]
     return [*layers[:-1], (np.concatenate([np.zeros_like(W), W]), np.concatenate([np.zeros_like(b), b]))]
+
+
+def _widened(policy: LearnedPolicy, dim: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``policy``'s layers reading observations of width ``dim``: a layout-1 policy (OBS_DIM inputs) started on
+    a channel with acknowledgements (layout 2, D40) gets zero weights on the appended fields, so it starts as
+    the same decisions; a layout-2 policy cannot start where there is no ack field."""
+    W0, b0 = policy.layers[0]
+    if W0.shape[1] == dim:
+        return policy.layers
+    if W0.shape[1] > dim:
+        raise ValueError(
+            f"init: {policy.path} reads {W0.shape[1]} observation entries (layout 2, channel acknowledgements), "
+            f"the family's observation has {dim}: start from a layout-1 policy or train on a channel with ack = true"
+        )
+    W0 = np.concatenate([W0, np.zeros((W0.shape[0], dim - W0.shape[1]))], axis=1)
+    return [(W0, b0), *policy.layers[1:]]
 
 
 # -- evaluation -------------------------------------------------------------------------------------------
@@ -259,15 +275,16 @@ def evolve(
         if old != conf:
             raise ValueError(f"out: {out} holds a run with another family or config; use another folder")
     atomic_write(conf_file, json.dumps(conf, indent=2))
+    dim = obs_dim(fam.draw(VALIDATION_SEED).channel.ack)  # layout 2 over a channel with acknowledgements (D40)
     if cfg.init is not None:
         init = LearnedPolicy(cfg.init)
         if init.action_mode != "broadcast":
             raise ValueError(f"init: {cfg.init} is an {init.action_mode!r}-mode policy, expected 'broadcast'")
-        layers = _one_logit(init.layers)
-        sizes = [OBS_DIM, *[W.shape[0] for W, _ in layers]]
+        layers = _one_logit(_widened(init, dim))
+        sizes = [dim, *[W.shape[0] for W, _ in layers]]
         w = flatten(layers)
     else:
-        sizes = [OBS_DIM, *cfg.hidden, 1]
+        sizes = [dim, *cfg.hidden, 1]
         rng0 = np.random.default_rng([cfg.seed, 0x1A17])
         w = np.concatenate(
             [
