@@ -1,0 +1,95 @@
+"""The family recipe over a lossy channel with acknowledgements (D37, D40, D43; docs/RESULTS.md, "Lossy and
+delayed channels"): the example family files, a few-second training through the recipe's entry point, and
+the layout-2 policy it exports running where there are acknowledgements and refused where there are none."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from etc_marl.analysis.family_compare import draw_seeds, run_draws
+from etc_marl.baselines import LearnedPolicy
+from etc_marl.baselines.shipped import HERE as SHIPPED
+from etc_marl.core.observation import OBS_DIM, OBS_DIM_ACK, layout
+from etc_marl.learning.evolution import _widened
+from etc_marl.learning.family_recipe import FamilyTrainConfig, train_family
+from etc_marl.scenario.families import family
+from etc_marl.scenario.family import Family
+
+FAMILIES = Path(__file__).resolve().parents[1] / "examples" / "scenarios" / "families"
+LOSS30 = FAMILIES / "di-formation-family-loss30.toml"
+LOSS30_ACK = FAMILIES / "di-formation-family-loss30-ack.toml"
+
+
+@pytest.mark.parametrize("path, ack", [(LOSS30, False), (LOSS30_ACK, True)], ids=["ack-off", "ack-on"])
+def test_loss_family_files_are_di_formation_family_over_the_channel(path, ack):
+    # the files copy the built-in family field by field; each field has its own stream, so a seed draws the same
+    # mission as di-formation-family's: the learned and analytic rows meet the missions of the perfect column
+    fam = Family.load(path)
+    base = family("di-formation-family")
+    for seed in (0, 1, 5_000_000, 5_000_049):
+        got, want = fam.draw(seed).to_dict(), base.draw(seed).to_dict()
+        channel = got.pop("channel")
+        want.pop("channel", None)
+        got.pop("name"), want.pop("name")
+        assert got == want
+        assert channel == {"kind": "bernoulli", "p_loss": 0.3, **({"ack": True} if ack else {})}
+
+
+@pytest.fixture(scope="module")
+def ack_policy(tmp_path_factory) -> LearnedPolicy:
+    """A policy trained for seconds by the recipe on the ack-on family, its missions shortened to T = 2 s and
+    N = 4 (the channel as in the file): DAgger (2 iterations of one draw, a 5-slot lookahead) then one
+    generation of the evolution strategy (whose periodic fronts of the validation draws cost the most)."""
+    spec = Family.load(LOSS30_ACK).spec
+    spec.update(T=2.0, formation={"polygon": {**spec["formation"]["polygon"], "N": 4}})
+    out = tmp_path_factory.mktemp("loss30-ack")
+    cfg = FamilyTrainConfig(
+        out=str(out),
+        dagger_iterations=2,
+        dagger_draws=1,
+        horizon=5,
+        generations=1,
+        population=1,
+        draws=1,
+        pool=2,
+    )
+    return train_family(spec, cfg, log=None)
+
+
+def test_recipe_trains_a_layout_2_policy_over_a_channel_with_ack(ack_policy):
+    # before the recipe read the observation's width, DAgger reshaped the 26-entry view into rows of 25 and failed
+    assert ack_policy.meta["obs_layout"] == layout(ack=True)
+    assert ack_policy.ack and ack_policy.obs_dim == OBS_DIM_ACK
+    assert ack_policy.layers[0][0].shape[1] == OBS_DIM_ACK
+    assert ack_policy.meta["family"]["channel"] == {"kind": "bernoulli", "p_loss": 0.3, "ack": True}
+    dagger = LearnedPolicy(Path(ack_policy.path).parent / "dagger" / "policy.npz")
+    assert dagger.meta["obs_layout"] == layout(ack=True)
+
+
+def test_ack_policy_runs_on_draws_with_ack_and_is_refused_without(ack_policy):
+    seeds = draw_seeds(2)
+    fam = Family.load(LOSS30_ACK)
+    recs = run_draws(LearnedPolicy(ack_policy.path), fam.draws(seeds), seeds)
+    assert [r.seed for r in recs] == seeds
+    assert all(np.isfinite(r.P_T) and r.messages >= fam.draw(r.seed).N for r in recs)
+    with pytest.raises(ValueError, match="obs_layout.*channel.ack = false"):
+        run_draws(LearnedPolicy(ack_policy.path), Family.load(LOSS30).draws(seeds), seeds)
+
+
+def test_layout_1_start_is_widened_with_zero_weights_on_acked():
+    # the evolution stage may start a layout-2 run from a layout-1 student: the ack field gets zero weights,
+    # so the search starts from the same decisions
+    pol = LearnedPolicy(SHIPPED / "di-formation-family-local.npz")
+    layers = _widened(pol, OBS_DIM_ACK)
+    assert layers[0][0].shape[1] == OBS_DIM_ACK
+    np.testing.assert_array_equal(layers[0][0][:, OBS_DIM:], 0.0)
+    np.testing.assert_array_equal(layers[0][0][:, :OBS_DIM], pol.layers[0][0])
+    assert _widened(pol, OBS_DIM) is pol.layers
+
+
+def test_layout_2_start_is_refused_without_ack(ack_policy):
+    with pytest.raises(ValueError, match="init: .*26 observation entries.*has 25"):
+        _widened(ack_policy, OBS_DIM)
