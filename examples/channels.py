@@ -9,7 +9,8 @@ The second form is the table of learned policies over channels with acknowledgem
 the points above over the lossy channels with ``ack = true`` (a layout-1 policy reads the first 25 entries and
 does as it would without ack; the physics does not depend on ack), with the *resend* rates: of the messages
 sent after t = 0 that some (or every) neighbour lost, the fraction followed by another message of the same
-agent within RESEND_WINDOW slots, beside the same fraction after a message every neighbour received.
+agent within RESEND_WINDOWS slots (5, 20, 50), beside the same fraction after a message every neighbour
+received.
 
 Each channel is set on every draw of the family (the draws' missions do not change: every field has its own
 stream). Each point meets the same draws under every channel. P(q,T) and P_tail are divided by
@@ -45,8 +46,8 @@ CHANNELS = {
 }
 #: The lossy channels of the learned table, each with acknowledgements (D40).
 ACK_CHANNELS = {k: {**CHANNELS[k], "ack": True} for k in ("10 % loss", "30 % loss", "bursty (GE)")}
-#: Slots after a message within which another message of the same agent counts as a resend.
-RESEND_WINDOW = 5
+#: Slots after a message within which another message of the same agent counts as a resend (one column each).
+RESEND_WINDOWS = (5, 20, 50)
 #: (label, policy factory) per family: the family's η and a tenth of it, two dynamic θ, two periods, always.
 POINTS = {
     "di-formation-family": [
@@ -82,14 +83,15 @@ def geo(ratios: np.ndarray) -> tuple[float, float, float]:
     return math.exp(m), math.exp(m - h), math.exp(m + h)
 
 
-def resends(policy, scenarios: list, seeds: list[int], window: int = RESEND_WINDOW) -> dict[str, list[int]]:
-    """How often an agent sends again within ``window`` slots of a message, by what became of that message.
+def resends(policy, scenarios: list, seeds: list[int], windows: tuple = RESEND_WINDOWS) -> dict[str, list[int]]:
+    """How often an agent sends again within w slots of a message (w in ``windows``), by what became of it.
 
     Each draw d is ``scenarios[d]`` on ``seeds[d]``, one episode, run as :func:`run_draws` runs it. Every
-    message sent after t = 0 at least ``window`` slots before its episode's end is counted under
+    message sent after t = 0 at least max(``windows``) slots before its episode's end is counted under
     "delivered" (every neighbour received it), "some lost" (at least one, not all) or "all lost"; returns
-    {category: [messages, followed by another within window slots]}."""
-    out = {"delivered": [0, 0], "some lost": [0, 0], "all lost": [0, 0]}
+    {category: [messages, followed by another within w slots for each w]}."""
+    out = {c: [0] * (1 + len(windows)) for c in ("delivered", "some lost", "all lost")}
+    window = max(windows)
     for idx in batches(scenarios):
         scs = [scenarios[d] for d in idx]
         sim = BatchSimulator(scs, parallel=False)
@@ -116,7 +118,8 @@ def resends(policy, scenarios: list, seeds: list[int], window: int = RESEND_WIND
                         else "some lost"
                     )
                     out[c][0] += 1
-                    out[c][1] += int(sent[k + 1 : k + 1 + window, b, i].any())
+                    for w, width in enumerate(windows, start=1):
+                        out[c][w] += int(sent[k + 1 : k + 1 + width, b, i].any())
     return out
 
 
@@ -181,14 +184,16 @@ def main() -> None:
         print(f"# {name}: {time.perf_counter() - start:.0f} s wall, {time.process_time() - cpu:.0f} s CPU", flush=True)
     print(
         "| family | channel | point | R_com % | P(q,T)/always | P_tail/always | diverged "
-        "| resent: delivered / some / all lost |"
+        f"| resent within {RESEND_WINDOWS} slots: delivered / some / all lost |"
     )
     print("|---|---|---|---:|---:|---:|---:|---|")
     for r in rows:
         g, lo, hi = r["P_T"]
         t = r["P_tail"][0]
         rs = r.get("resends")
-        cell = " / ".join(f"{f / n:.2f} ({n})" if n else "— (0)" for n, f in rs.values()) if rs else ""
+        cell = " / ".join(
+            ", ".join(f"{f / n:.2f}" for f in fs) + f" ({n})" if n else "— (0)" for n, *fs in (rs or {}).values()
+        )
         print(
             f"| {r['family']} | {r['channel']} | {r['point']} | {r['r_com']:.2f} | {g:.3g} [{lo:.3g}, {hi:.3g}] "
             f"| {t:.3g} | {r['diverged']} | {cell} |"
