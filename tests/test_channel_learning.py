@@ -4,13 +4,14 @@ the layout-2 policy it exports running where there are acknowledgements and refu
 
 from __future__ import annotations
 
+import importlib.util
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from etc_marl.analysis.family_compare import draw_seeds, run_draws
-from etc_marl.baselines import LearnedPolicy
+from etc_marl.baselines import LearnedPolicy, Periodic
 from etc_marl.baselines.shipped import HERE as SHIPPED
 from etc_marl.core.observation import OBS_DIM, OBS_DIM_ACK, layout
 from etc_marl.learning.evolution import _widened
@@ -93,3 +94,27 @@ def test_layout_1_start_is_widened_with_zero_weights_on_acked():
 def test_layout_2_start_is_refused_without_ack(ack_policy):
     with pytest.raises(ValueError, match="init: .*26 observation entries.*has 25"):
         _widened(ack_policy, OBS_DIM)
+
+
+def _channels_example():
+    path = Path(__file__).resolve().parents[1] / "examples" / "channels.py"
+    spec = importlib.util.spec_from_file_location("channels_example", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_resend_counts_follow_the_schedule_and_the_losses():
+    # examples/channels.py's resend measure (D48): periodic 10 sends again 10 slots later whatever was lost, so
+    # every message is followed within 20 slots and none within 5; the categories split by the channel's losses
+    ch = _channels_example()
+    seeds = draw_seeds(2)
+    scenarios = [sc.replace(T=2.0) for sc in Family.load(LOSS30_ACK).draws(seeds)]
+    counts = ch.resends(Periodic(10), scenarios, seeds, windows=(5, 20))
+    assert set(counts) == {"delivered", "some lost", "all lost"}
+    total = sum(n for n, _, _ in counts.values())
+    # messages after t = 0 at slots 10, 20, …, at least 20 slots before the end (T = 2 s: 200 slots)
+    assert total == sum(sc.N * len(range(10, 200 - 20, 10)) for sc in scenarios)
+    assert counts["delivered"][0] > 0 and counts["some lost"][0] > 0  # 30 % loss on 2–4 links
+    for n, within5, within20 in counts.values():
+        assert within5 == 0 and within20 == n
