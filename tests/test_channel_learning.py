@@ -118,3 +118,20 @@ def test_resend_counts_follow_the_schedule_and_the_losses():
     assert counts["delivered"][0] > 0 and counts["some lost"][0] > 0  # 30 % loss on 2–4 links
     for n, within5, within20 in counts.values():
         assert within5 == 0 and within20 == n
+
+
+def test_shipped_channel_policies_are_found_for_their_family_file():
+    # `etc-marl compare --scenario FILE` offers a shipped family policy when its sidecar's family draws the same
+    # missions, the channel included: each file gets its own policy, of its own layout, and di-formation-family
+    # (perfect channel) none of them
+    from etc_marl.baselines.shipped import select_shipped_family
+
+    files = sorted(FAMILIES.glob("*.toml"))
+    assert {f.stem for f in files} >= {LOSS30.stem, LOSS30_ACK.stem}
+    for f in files:
+        fam = Family.load(f)
+        picked = select_shipped_family(fam.to_dict())
+        assert [p.stem for p in picked] == [f"{f.stem}-local"], f.name
+        assert LearnedPolicy(picked[0]).ack == fam.draw(0).channel.ack
+    perfect = {p.stem for p in select_shipped_family(family("di-formation-family").to_dict())}
+    assert not perfect & {f"{f.stem}-local" for f in files}
