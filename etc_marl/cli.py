@@ -7,9 +7,11 @@
                      learned] [--seeds 20 | --draws 50] [--out DIR] [--json] [--policy-file FILE.npz ...]
     etc-marl train --scenario PRESET|FILE [--action-mode broadcast|eta] [--lambda X] [--timesteps N]
                    [--num-envs B] [--seed S] [--out DIR] [--resume | --force] [--p-scale C] [--warm-start FILE]
+    etc-marl train --scenario FAMILY [--seed S] [--out DIR]      (the family recipe, as train-family with defaults)
     etc-marl search-schedule --scenario PRESET|FILE --messages M --out FILE.json [--reference-period K]
                    [--horizon T] [--ends T1,T2] [--seeds N]
     etc-marl train-front --scenario PRESET|FILE [--lambdas X,Y,...] [--action-modes broadcast,eta] [--out DIR]
+    etc-marl sweep SPEC.toml [--backend local|ray] [--address ADDR] [--workers K] [--out DIR] [--resume | --force]
 
 ``etc-marl COMMAND --help`` lists every option with its default. The options of ``train`` and
 ``train-front`` are derived from :class:`etc_marl.learning.config.TrainConfig` /
@@ -309,7 +311,9 @@ def _build_parser() -> argparse.ArgumentParser:
         "train a PPO triggering policy (needs the rl extra)",
         "stable-baselines3 PPO on SharedPolicyVecEnv; resumable; exports numpy weights. "
         "The options are the fields of etc_marl.learning.config.TrainConfig and "
-        "etc_marl.envs.config.EnvConfig.",
+        "etc_marl.envs.config.EnvConfig. With a scenario family (--scenario di-formation-family, or a file "
+        "with distributions) it runs the family recipe instead, as train-family with its defaults: only "
+        "--seed and --out apply.",
         TrainConfig(),
         ("ppo_kwargs", "progress", "command"),
     )
@@ -369,7 +373,7 @@ def _build_parser() -> argparse.ArgumentParser:
         help="stop after N evaluations (default: none; the search is deterministic: the same N, the same schedule)",
     )
 
-    training_parser(
+    tfront = training_parser(
         "train-front",
         "train one policy per λ (resumable)",
         "One PPO policy per λ and action mode into OUT/MODE_lamλ, skipping the finished "
@@ -390,6 +394,41 @@ def _build_parser() -> argparse.ArgumentParser:
             "train.env.lam",
         ),
     )
+    tfront.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="local: one run after the other here; ray: one Ray Tune trial per (mode, λ, seed) (the ray extra)",
+    )
+    tfront.add_argument(
+        "--seeds",
+        type=list_of(int, "comma-separated seeds"),
+        metavar="LIST",
+        help="with --backend ray: training seeds, one run each (OUT/MODE_lamλ_seedS; default: --seed alone)",
+    )
+    tfront.add_argument("--address", metavar="ADDR", help="with --backend ray: a running cluster (default: start one)")
+    tfront.add_argument("--workers", type=int, metavar="K", help="with --backend ray: trials at most at once")
+
+    sw = sub.add_parser(
+        "sweep",
+        help="run a sweep (scenarios × fields × policy knobs × seeds) locally or on Ray; resumable",
+        **fmt,
+        description="The product a TOML spec describes (docs/SWEEPS.md, examples/sweeps/), run in batches: one "
+        "Parquet file per batch as it finishes, the merged OUT/table.parquet and OUT/summary.csv at the end. "
+        "Needs pyarrow; --backend ray needs the ray extra.",
+    )
+    sw.add_argument("spec", metavar="SPEC.toml", help="the sweep's specification")
+    sw.add_argument("--backend", choices=("local", "ray"), default="local", help="where the batches run")
+    sw.add_argument(
+        "--address",
+        metavar="ADDR",
+        help="a running Ray cluster (auto, HOST:6379, ray://HOST:10001; default: start a local one for the run)",
+    )
+    sw.add_argument("--workers", type=int, metavar="K", help="Ray tasks at most at once (default: the cluster's CPUs)")
+    sw.add_argument("--out", metavar="DIR", help="output directory (default: results/sweep-NAME)")
+    again = sw.add_mutually_exclusive_group()
+    again.add_argument("--resume", action="store_true", help="finish the sweep in OUT, rerunning only missing batches")
+    again.add_argument("--force", action="store_true", help="delete the sweep in OUT and start afresh")
     return parser
 
 
@@ -697,13 +736,38 @@ def _train_config(args: argparse.Namespace, config: Any) -> Any:
 def train_cmd(args: argparse.Namespace) -> int:
     from etc_marl.learning.config import TrainConfig
     from etc_marl.learning.training import train
+    from etc_marl.scenario.family import Family
 
-    sc = _scenario(args.scenario)
+    sc = _family_or_scenario(args.scenario)
+    if isinstance(sc, Family):
+        # Over a family, PPO from a random start does not reach the baselines (docs/RESULTS.md): train runs the
+        # recipe that does, the family recipe (D43), with its defaults; PPO's options do not apply there.
+        return _train_family(args, sc)
     _check_out("--out", args.out)
     path = train(sc, _train_config(args, TrainConfig()))
     steps = json.loads(path.with_suffix(".json").read_text())["timesteps"]
     print(f"policy written to {path} (sidecar {path.with_suffix('.json')}) after {steps:,} agent-steps")
     return 0
+
+
+_TRAIN_FLAGS_OVER_A_FAMILY = ("--scenario", "--seed", "--out")
+
+
+def _train_family(args: argparse.Namespace, fam) -> int:
+    """``etc-marl train --scenario FAMILY``: the family recipe with its defaults, ``--seed`` and ``--out``."""
+    from etc_marl.learning.family_recipe import FamilyTrainConfig, train_family
+
+    given = [a.split("=", 1)[0] for a in args.argv[1:] if a.startswith("--")]
+    ppo_only = [a for a in given if a not in _TRAIN_FLAGS_OVER_A_FAMILY]
+    if ppo_only:
+        raise ValueError(
+            f"{', '.join(ppo_only)}: PPO's options, but {fam.name!r} is a scenario family, which etc-marl train "
+            f"trains with the family recipe (it takes {', '.join(_TRAIN_FLAGS_OVER_A_FAMILY)}); for the "
+            f"recipe's own options use etc-marl train-family --scenario {args.scenario}"
+        )
+    _check_out("--out", args.out)
+    print(f"{PROG}: {fam.name!r} is a scenario family: training with the family recipe (etc-marl train-family)")
+    return _report_family_policy(train_family(fam, FamilyTrainConfig(seed=args.seed, out=args.out)))
 
 
 def train_family_cmd(args: argparse.Namespace) -> int:
@@ -718,7 +782,10 @@ def train_family_cmd(args: argparse.Namespace) -> int:
         )
     _check_out("--out", args.out)
     cfg = config_from_args(FamilyTrainConfig(), args, style=_FLAG_STYLE)
-    pol = train_family(fam, cfg)
+    return _report_family_policy(train_family(fam, cfg))
+
+
+def _report_family_policy(pol) -> int:
     meta = pol.meta
     print(
         f"policy written to {pol.path} (sidecar {pol.path.with_suffix('.json')}) after "
@@ -760,8 +827,40 @@ def train_front_cmd(args: argparse.Namespace) -> int:
 
     sc = _scenario(args.scenario)
     _check_out("--out", args.out)
+    if args.backend == "ray":
+        from etc_marl.sweep.tune_front import train_front_ray
+
+        cfg = _train_config(args, FrontConfig())
+        paths = train_front_ray(sc, cfg, seeds=args.seeds, address=args.address, workers=args.workers)
+        print("\n".join(str(p) for p in paths))
+        return 0
+    for flag in ("seeds", "address", "workers"):
+        if getattr(args, flag) is not None:
+            raise ValueError(f"--{flag}: given, but the backend is local: add --backend ray (locally: --seed)")
     paths = train_front(sc, _train_config(args, FrontConfig()))
     print("\n".join(str(p) for p in paths))
+    return 0
+
+
+def sweep_cmd(args: argparse.Namespace) -> int:
+    from etc_marl.sweep.run import run_sweep, summary_text
+
+    _check_out("--out", args.out)
+    res = run_sweep(
+        args.spec,
+        args.out,
+        backend=args.backend,
+        address=args.address,
+        workers=args.workers,
+        resume=args.resume,
+        force=args.force,
+    )
+    grid = [c for c in res.table.column_names if c.startswith("grid.")]
+    print(summary_text(res.summary, grid))
+    print(
+        f"\n{res.table.num_rows} episodes in {res.ran + res.reused} batches ({res.ran} run, {res.reused} read back): "
+        f"{res.out}/table.parquet, summary.csv, batches/"
+    )
     return 0
 
 
@@ -773,6 +872,7 @@ COMMANDS = {
     "train-front": train_front_cmd,
     "train-family": train_family_cmd,
     "search-schedule": search_schedule_cmd,
+    "sweep": sweep_cmd,
 }
 
 # Names the library uses for what a flag sets, where they are not the flag's own name.
@@ -801,7 +901,7 @@ def _message(err: BaseException, args: argparse.Namespace, parser: argparse.Argu
         flag = given.get(str(err.filename))
         return f"{flag + ': ' if flag else ''}{err.filename}: {err.strerror or err}"
     text = str(err)
-    if isinstance(err, ScenarioError) and args.scenario in given:  # a field of the file: say which file
+    if isinstance(err, ScenarioError) and getattr(args, "scenario", None) in given:  # a field of the file: name it
         return f"--scenario {args.scenario}: {text}"
     if isinstance(err, json.JSONDecodeError):
         return f"a file read is not valid JSON ({text})"
