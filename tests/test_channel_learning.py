@@ -16,6 +16,7 @@ from etc_marl.baselines.shipped import HERE as SHIPPED
 from etc_marl.core.observation import OBS_DIM, OBS_DIM_ACK, layout
 from etc_marl.learning.evolution import _widened
 from etc_marl.learning.family_recipe import FamilyTrainConfig, train_family
+from etc_marl.scenario.families import FAMILIES as FAMILIES_BUILT_IN
 from etc_marl.scenario.families import family
 from etc_marl.scenario.family import Family
 
@@ -24,19 +25,27 @@ LOSS30 = FAMILIES / "di-formation-family-loss30.toml"
 LOSS30_ACK = FAMILIES / "di-formation-family-loss30-ack.toml"
 
 
-@pytest.mark.parametrize("path, ack", [(LOSS30, False), (LOSS30_ACK, True)], ids=["ack-off", "ack-on"])
-def test_loss_family_files_are_di_formation_family_over_the_channel(path, ack):
-    # the files copy the built-in family field by field; each field has its own stream, so a seed draws the same
-    # mission as di-formation-family's: the learned and analytic rows meet the missions of the perfect column
+FILES = sorted(FAMILIES.glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", FILES, ids=[f.stem for f in FILES])
+def test_channel_family_files_are_a_built_in_family_over_the_channel(path):
+    # each file copies a built-in family field by field; each field has its own stream, so a seed draws the same
+    # mission as the built-in family's: the learned and analytic rows meet the missions of the perfect column
     fam = Family.load(path)
-    base = family("di-formation-family")
+    name = next(n for n in FAMILIES_BUILT_IN if path.stem.startswith(n + "-"))
+    base = family(name)
     for seed in (0, 1, 5_000_000, 5_000_049):
         got, want = fam.draw(seed).to_dict(), base.draw(seed).to_dict()
         channel = got.pop("channel")
-        want.pop("channel", None)
+        assert want.pop("channel", {}) == {}  # the built-in families' channel is perfect
         got.pop("name"), want.pop("name")
         assert got == want
-        assert channel == {"kind": "bernoulli", "p_loss": 0.3, **({"ack": True} if ack else {})}
+        assert channel.get("ack", False) == path.stem.endswith("-ack")
+        if "-loss30" in path.stem:
+            assert channel["kind"] == "bernoulli" and channel["p_loss"] == 0.3
+        else:
+            assert channel["kind"] == "gilbert_elliott" and fam.draw(seed).channel.loss_rate() == pytest.approx(0.2)
 
 
 @pytest.fixture(scope="module")
@@ -126,12 +135,14 @@ def test_shipped_channel_policies_are_found_for_their_family_file():
     # (perfect channel) none of them
     from etc_marl.baselines.shipped import select_shipped_family
 
-    files = sorted(FAMILIES.glob("*.toml"))
-    assert {f.stem for f in files} >= {LOSS30.stem, LOSS30_ACK.stem}
-    for f in files:
+    shipped = [f for f in FILES if (SHIPPED / f"{f.stem}-local.npz").exists()]
+    assert {f.stem for f in shipped} >= {LOSS30.stem, LOSS30_ACK.stem, "di-formation-family-bursty-ack"}
+    for f in FILES:
         fam = Family.load(f)
         picked = select_shipped_family(fam.to_dict())
-        assert [p.stem for p in picked] == [f"{f.stem}-local"], f.name
-        assert LearnedPolicy(picked[0]).ack == fam.draw(0).channel.ack
-    perfect = {p.stem for p in select_shipped_family(family("di-formation-family").to_dict())}
-    assert not perfect & {f"{f.stem}-local" for f in files}
+        assert [p.stem for p in picked] == ([f"{f.stem}-local"] if f in shipped else []), f.name
+        if picked:
+            assert LearnedPolicy(picked[0]).ack == fam.draw(0).channel.ack
+    for name in ("di-formation-family", "ss-formation-family"):
+        perfect = {p.stem for p in select_shipped_family(family(name).to_dict())}
+        assert not perfect & {f"{f.stem}-local" for f in FILES}
