@@ -1,6 +1,6 @@
-"""The table of docs/RESULTS.md, "Lossy and delayed channels": the analytic trigger (Theorem 1, static η), the
-dynamic trigger (Girard), periodic schedules and always-broadcast over lossy and delayed channels (D37), on
-held-out draws of a scenario family.
+"""The tables of docs/RESULTS.md, "Lossy and delayed channels": the analytic trigger (Theorem 1, static η), the
+dynamic trigger (Girard), periodic schedules, always-broadcast and the shipped family policy (trained on the
+perfect channel) over lossy and delayed channels (D37), on held-out draws of a scenario family.
 
     python examples/channels.py [--draws 50] [--family di-formation-family ss-formation-family] [--json OUT]
     python examples/channels.py --learned POLICY.npz [POLICY.npz ...] [--draws 50] [--family ...]
