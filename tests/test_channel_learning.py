@@ -146,3 +146,29 @@ def test_shipped_channel_policies_are_found_for_their_family_file():
     for name in ("di-formation-family", "ss-formation-family"):
         perfect = {p.stem for p in select_shipped_family(family(name).to_dict())}
         assert not perfect & {f"{f.stem}-local" for f in FILES}
+
+
+def test_teacher_copies_meet_the_episodes_own_losses():
+    # D47: the teacher's copies of an episode (copy_episodes) lose what the episode loses, so the privileged
+    # teacher knows whether a message it tries arrives; stepping both with the same decisions agrees bit for bit
+    from etc_marl.core.simulator import BatchSimulator
+
+    sc = Family.load(LOSS30_ACK).draw(5)
+    rng = np.random.default_rng(0)
+    a = BatchSimulator([sc, sc], parallel=False)
+    a.reset([11, 12])
+    for _ in range(30):
+        a.step(rng.random((2, sc.N)) < 0.3)
+    b = BatchSimulator([sc, sc], parallel=False)
+    b.reset(0)
+    b.copy_episodes(np.arange(2), a, np.arange(2))
+    lost = 0
+    for _ in range(40):
+        bc = rng.random((2, sc.N)) < 0.5
+        a.step(bc)
+        b.step(bc)
+        np.testing.assert_array_equal(a.lost, b.lost)
+        np.testing.assert_array_equal(a.acked, b.acked)
+        np.testing.assert_array_equal(a.X, b.X)
+        lost += int(a.lost.sum())
+    assert lost > 0  # the channel did lose messages in the compared slots
