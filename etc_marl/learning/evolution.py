@@ -48,7 +48,7 @@ from etc_marl.analysis.family_compare import as_family, batches
 from etc_marl.baselines.learned import LearnedPolicy
 from etc_marl.core.action_maps import eta_from_action
 from etc_marl.core.metrics import p_tail
-from etc_marl.core.observation import OBS_DIM, local_observations
+from etc_marl.core.observation import local_observations, obs_dim
 from etc_marl.core.simulator import BatchSimulator
 from etc_marl.envs.spaces import clip_observations
 from etc_marl.learning.dagger import export_student, log_progress, student_meta
@@ -157,6 +157,22 @@ def _one_logit(layers):
 def _two_logits(layers):
     W, b = layers[-1]
     return [*layers[:-1], (np.concatenate([np.zeros_like(W), W]), np.concatenate([np.zeros_like(b), b]))]
+
+
+def _widened(policy: LearnedPolicy, dim: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``policy``'s layers reading observations of width ``dim``: a layout-1 policy (OBS_DIM inputs) started on
+    a channel with acknowledgements (layout 2, D40) gets zero weights on the appended fields, so it starts as
+    the same decisions; a layout-2 policy cannot start where there is no ack field."""
+    W0, b0 = policy.layers[0]
+    if W0.shape[1] == dim:
+        return policy.layers
+    if W0.shape[1] > dim:
+        raise ValueError(
+            f"init: {policy.path} reads {W0.shape[1]} observation entries (layout 2, channel acknowledgements), "
+            f"the family's observation has {dim}: start from a layout-1 policy or train on a channel with ack = true"
+        )
+    W0 = np.concatenate([W0, np.zeros((W0.shape[0], dim - W0.shape[1]))], axis=1)
+    return [(W0, b0), *policy.layers[1:]]
 
 
 # -- evaluation -------------------------------------------------------------------------------------------
@@ -381,10 +397,13 @@ def _centred_ranks(x: np.ndarray) -> np.ndarray:
     return r / (x.size - 1) - 0.5
 
 
-def initial_weights(cfg: EvolutionConfig) -> tuple[list[int], np.ndarray]:
+def initial_weights(cfg: EvolutionConfig, dim: int | None = None) -> tuple[list[int], np.ndarray]:
     """The search's start (layer sizes, flat parameters): ``init``'s policy, the since-rule (``init_period``),
-    the analytic trigger at ``init_eta`` (eta mode) or a random MLP of ``hidden`` (seeded by ``seed``)."""
+    the analytic trigger at ``init_eta`` (eta mode) or a random MLP of ``hidden`` (seeded by ``seed``), reading
+    observations of width ``dim`` (default: layout 1's; layout 2's over a channel with acknowledgements, where
+    a layout-1 ``init`` is widened with zero weights on the ack field, ``_widened``)."""
     eta = cfg.action_mode == "eta"
+    dim = obs_dim(False) if dim is None else dim
     if cfg.init is not None:
         init = LearnedPolicy(cfg.init)
         if init.action_mode != cfg.action_mode:
@@ -396,14 +415,14 @@ def initial_weights(cfg: EvolutionConfig) -> tuple[list[int], np.ndarray]:
                 f"init: {cfg.init} maps its action onto η ∈ [0, {init.eta_max}] ({init.meta.get('eta_action')!r}), "
                 f"expected the unit map onto [0, {cfg.eta_max}] (eta_max)"
             )
-        layers = init.layers if eta else _one_logit(init.layers)
-        sizes = [OBS_DIM, *[W.shape[0] for W, _ in layers]]
+        layers = _widened(init, dim) if eta else _one_logit(_widened(init, dim))
+        sizes = [dim, *[W.shape[0] for W, _ in layers]]
         w = flatten(layers)
     elif cfg.init_period is not None:
-        sizes = [OBS_DIM, *cfg.hidden, 1]
+        sizes = [dim, *cfg.hidden, 1]
         w = flatten(since_rule(sizes, cfg.init_period, np.random.default_rng([cfg.seed, 0x1A17])))
     else:
-        sizes = [OBS_DIM, *cfg.hidden, 1]
+        sizes = [dim, *cfg.hidden, 1]
         rng0 = np.random.default_rng([cfg.seed, 0x1A17])
         w = np.concatenate(
             [
@@ -438,7 +457,8 @@ def evolve(
             raise ValueError(f"out: {out} holds a run with another family or config; use another folder")
     atomic_write(conf_file, json.dumps(conf, indent=2))
     eta = cfg.action_mode == "eta"
-    sizes, w = initial_weights(cfg)
+    dim = obs_dim(fam.draw(VALIDATION_SEED).channel.ack)  # layout 2 over a channel with acknowledgements (D40)
+    sizes, w = initial_weights(cfg, dim)
     state_file = out / "state.npz"
     run_eta = cfg.eta_max if eta else None
     m = np.zeros_like(w)
