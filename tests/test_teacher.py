@@ -196,6 +196,18 @@ def test_periodic_cost_is_the_log_ratio_to_the_periodic_schedule_as_good():
     # held at max_error × always's P: 2·log of the excess is added for each of P_T and P_tail
     capped = periodic_cost(res(50.0, 1.0, 2.0), front, cols, max_error=5.0)[0]
     assert capped == pytest.approx(c + 2 * np.log(1.0 / 0.5) + 2 * np.log(2.0 / 1.0), rel=1e-9)
+    # cap="mean": the penalty on the geometric mean over the draws (two draws, P_T/(5·always) = 2 and 1/8)
+    two = {k: np.concatenate([v, v], axis=1) for k, v in front.items()}
+    r2 = {k: np.concatenate([v, v], axis=1) for k, v in res(50.0, 1.0, 2.0).items()}
+    r2["P_T"] = np.array([[1.0, 1.0 / 16.0]])
+    r2["P_tail"] = np.array([[0.2, 0.2]])
+    plain = periodic_cost(r2, two, np.array([0, 0]))[0]
+    assert periodic_cost(r2, two, np.array([0, 0]), max_error=5.0, cap="mean")[0] == pytest.approx(plain, rel=1e-9)
+    r2["P_T"] = np.array([[1.0, 1.0]])
+    on_mean = periodic_cost(r2, two, np.array([0, 0]), max_error=5.0, cap="mean")[0]
+    assert on_mean == pytest.approx(periodic_cost(r2, two, np.array([0, 0]))[0] + 2 * np.log(2.0), rel=1e-9)
+    with pytest.raises(ValueError, match="cap: got 'each'"):
+        EvolutionConfig(cap="each")
     diverged = res(50.0, 1.0, 2.0)
     diverged["diverged"][0, 0] = True
     assert periodic_cost(diverged, front, cols)[0] == np.inf
@@ -221,3 +233,120 @@ def test_train_family_cli_runs_the_recipe_and_refuses_a_plain_scenario(tmp_path,
     assert "policy written to" in capsys.readouterr().out
     assert main(["train-family", "--scenario", "di-formation", "--out", str(tmp_path / "x")]) == 2
     assert "train-family takes a family" in capsys.readouterr().err
+
+
+def test_since_rule_is_periodic_on_the_agents_own_clock_and_starts_the_search(tmp_path):
+    from etc_marl.baselines import Periodic
+    from etc_marl.core.observation import OBS_DIM
+    from etc_marl.learning.evolution import EvolutionConfig, evaluate_population, evolve, flatten, since_rule
+
+    fam = small_family(T=0.4)
+    seeds = [3, 4]
+    scs = fam.draws(seeds)
+    for K, hidden in ((3, (6,)), (7, (6, 5))):
+        sizes = [OBS_DIM, *hidden, 1]
+        w = flatten(since_rule(sizes, K, np.random.default_rng(1)))
+        got = evaluate_population(w[None], sizes, scs, seeds)
+        want = run_draws(Periodic(K), scs, seeds)
+        np.testing.assert_array_equal(got["messages"][0], [r.messages for r in want])
+        np.testing.assert_array_equal(got["P_T"][0], [r.P_T for r in want])
+    cfg = EvolutionConfig(generations=1, population=1, draws=1, pool=2, validation_draws=1, init_period=4, hidden=(5,))
+    pol = evolve(fam, tmp_path / "s", cfg, log=None)
+    assert pol.layers[0][0].shape == (5, OBS_DIM)
+    with pytest.raises(ValueError, match="init_period: got 1"):
+        EvolutionConfig(init_period=1)
+    with pytest.raises(ValueError, match="init_period: got 4 beside init"):
+        EvolutionConfig(init_period=4, init="x.npz")
+
+
+def test_eta_mode_search_starts_at_the_analytic_trigger_and_exports_an_eta_policy(tmp_path):
+    from etc_marl.baselines import AnalyticTrigger
+    from etc_marl.learning.evolution import EvolutionConfig, evaluate_population, evolve, initial_weights
+
+    fam = small_family(T=0.3)
+    cfg = EvolutionConfig(
+        generations=1, population=1, draws=1, pool=2, validation_draws=1, hidden=(4,), action_mode="eta", init_eta=2.5
+    )
+    sizes, w = initial_weights(cfg)
+    scs, seeds = fam.draws([7, 8]), [7, 8]
+    # the start is Theorem 1's condition at η = 2.5 on every draw, bit for bit
+    got, want = (
+        evaluate_population(w[None], sizes, scs, seeds, cfg.eta_max),
+        run_draws(AnalyticTrigger(2.5), scs, seeds),
+    )
+    np.testing.assert_array_equal(got["messages"][0], [r.messages for r in want])
+    np.testing.assert_array_equal(got["P_T"][0], [r.P_T for r in want])
+    # one generation later it still loads and runs as an eta-mode LearnedPolicy, sampled or not
+    pol = evolve(fam, tmp_path / "e", cfg, log=None)
+    assert pol.action_mode == "eta" and pol.eta_max == 10.0
+    again = evolve(fam, tmp_path / "e2", cfg, log=None)  # the same seed, the same bits
+    for (W1, b1), (W2, b2) in zip(pol.layers, again.layers, strict=True):
+        np.testing.assert_array_equal(W1, W2)
+        np.testing.assert_array_equal(b1, b2)
+    assert np.isfinite(run_draws(LearnedPolicy(pol.path, deterministic=False), scs[:1], seeds[:1])[0].P_T)
+    with pytest.raises(ValueError, match="action_mode: got 'both'"):
+        EvolutionConfig(action_mode="both")
+    with pytest.raises(ValueError, match="init_eta: got 20"):
+        EvolutionConfig(action_mode="eta", init_eta=20.0)
+    with pytest.raises(ValueError, match="expected 'broadcast' \\(action_mode\\)"):
+        evolve(
+            fam, tmp_path / "x", EvolutionConfig(**{**cfg.__dict__, "action_mode": "broadcast", "init": str(pol.path)})
+        )
+
+
+def test_baselines_cost_is_the_log_ratio_to_the_cheapest_rule_as_good():
+    from etc_marl.learning.evolution import FRONT_KINDS, baseline_fronts, periodic_cost
+
+    # one draw: a periodic front (errors ∝ messages⁻¹) and a relative one twice as good at each budget
+    m = np.array([10.0, 100.0, 1000.0])
+    front = {
+        "messages": np.concatenate([m, m[:2]])[:, None],
+        "P_T": np.concatenate([100.0 / m, 50.0 / m[:2]])[:, None],
+        "P_tail": np.concatenate([200.0 / m, 100.0 / m[:2]])[:, None],
+        "diverged": np.zeros((5, 1), dtype=bool),
+        "kind": np.array([0, 0, 0, 1, 1]),
+    }
+    front["messages"][[2, 3, 4]] = front["messages"][[3, 4, 2]]  # rows in any order; always (1000) last
+    for k in ("P_T", "P_tail"):
+        front[k][[2, 3, 4]] = front[k][[3, 4, 2]]
+    front["kind"] = np.array([0, 0, 1, 1, 0])
+    res = {k: np.array([[v]]) for k, v in (("messages", 25.0), ("P_T", 1.0), ("P_tail", 2.0))}
+    res["diverged"] = np.array([[False]])
+    # periodic alone needs 100/1.02 messages for P_T 1, P_tail 2; the relative rule 50/1.02
+    c = periodic_cost(res, front, np.array([0]))[0]
+    assert c == pytest.approx(np.log(25.0 / (50.0 / 1.02)), rel=1e-9)
+    # a diverged baseline point does not count as as good
+    front["diverged"][2:4] = True
+    assert periodic_cost(res, front, np.array([0]))[0] == pytest.approx(np.log(25.0 / (100.0 / 1.02)), rel=1e-9)
+    # the median over draws (the selection's statistic, select="baselines") against the mean
+    two = {k: np.concatenate([v, v], axis=-1) for k, v in front.items() if k != "kind"} | {"kind": front["kind"]}
+    r2 = {k: np.array([[25.0, 400.0]]) if k == "messages" else np.concatenate([v, v], axis=1) for k, v in res.items()}
+    per = [np.log(25.0 / (100.0 / 1.02)), np.log(400.0 / (100.0 / 1.02))]
+    assert periodic_cost(r2, two, np.array([0, 1]))[0] == pytest.approx(np.mean(per), rel=1e-9)
+    assert periodic_cost(r2, two, np.array([0, 1]), reduce="median")[0] == pytest.approx(np.median(per), rel=1e-9)
+    # the real fronts: every rule's grid on each draw, always last
+    fam = small_family(T=0.3)
+    got = baseline_fronts(fam.draws([1, 2]), [1, 2])
+    assert got["messages"].shape[1] == 2 and got["kind"][-1] == FRONT_KINDS.index("periodic")
+    assert set(got["kind"]) == set(range(len(FRONT_KINDS)))
+    assert np.all(got["messages"][-1] >= got["messages"].max(axis=0))  # always sends the most
+
+
+def test_recipe_refines_against_every_rule_from_the_since_rule_and_never_ends_worse_than_its_start(tmp_path):
+    from etc_marl.learning.family_recipe import FamilyTrainConfig, train_family
+
+    cfg = FamilyTrainConfig(
+        out=str(tmp_path / "r"), init_period=3, refine_generations=1, generations=1, population=1, draws=1, pool=2
+    )
+    cfg.select, cfg.validation_draws = "baselines", 2  # the kept generation chosen against every rule
+    pol = train_family(small_family(T=0.3), cfg, log=None)
+    assert not (tmp_path / "r" / "dagger").exists()  # the since-rule start needs no teacher
+    rows = [json.loads(line) for line in (tmp_path / "r" / "refine" / "progress.jsonl").read_text().splitlines()]
+    assert rows[0]["generation"] == -1  # the refinement's start is validated first
+    start_cost = rows[0]["validation_cost"]
+    assert pol.meta["validation_cost"] <= start_cost
+    assert pol.meta["recipe"] == "family: evolution from the since-rule (period 3) + refinement against every rule"
+    assert pol.meta["evolution"]["objective"] == "baselines"
+    assert pol.meta["evolution"]["select"] == "baselines" and pol.meta["evolution"]["validation_draws"] == 2
+    with pytest.raises(ValueError, match="refine_generations: got -1"):
+        FamilyTrainConfig(refine_generations=-1)

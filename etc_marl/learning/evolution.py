@@ -8,6 +8,9 @@ say that; an episodic, scale-free objective can. Two objectives, each a mean ove
   on draw d needs) — P(q,T) and P_tail within 2 %, interpolated log-log over never, the family's periods and
   always, run once for a fixed pool of training draws (``periodic_fronts``); with ``max_error`` a penalty
   holds the policy at P ≤ max_error × always's on each draw;
+* ``"baselines"``: the same against the cheapest of every deployable rule as good (periodic, relative, static,
+  analytic, dynamic; each interpolated along its knob, ``baseline_fronts``) — the comparison's own first
+  test (D43, D46), where periodic alone is not what a policy must beat (the ship: relative thresholds);
 * ``"tradeoff"``: log(m_d / m_d^always) + α · (log(P_T,d / P_T,d^always) + log(P_tail,d / P_tail,d^always)),
   α setting the point of the front (larger α buys lower P with more messages).
 
@@ -43,8 +46,9 @@ import numpy as np
 
 from etc_marl.analysis.family_compare import as_family, batches
 from etc_marl.baselines.learned import LearnedPolicy
+from etc_marl.core.action_maps import eta_from_action
 from etc_marl.core.metrics import p_tail
-from etc_marl.core.observation import OBS_DIM, local_observations
+from etc_marl.core.observation import local_observations, obs_dim
 from etc_marl.core.simulator import BatchSimulator
 from etc_marl.envs.spaces import clip_observations
 from etc_marl.learning.dagger import export_student, log_progress, student_meta
@@ -55,14 +59,19 @@ __all__ = ["EVOLUTION_SEED", "VALIDATION_SEED", "EvolutionConfig", "evaluate_pop
 
 EVOLUTION_SEED = 3_000_000
 VALIDATION_SEED = 900_000
-OBJECTIVES = ("periodic", "tradeoff")
+OBJECTIVES = ("periodic", "baselines", "tradeoff")
+ACTION_MODES = ("broadcast", "eta")
+SELECTIONS = ("objective", "baselines")
+CAPS = ("draw", "mean")
+#: the exported eta-mode policy's log σ: the search is deterministic, so the policy's sampling is its mean
+LOG_STD_ETA = -30.0
 
 
 @dataclass
 class EvolutionConfig:
     """The recipe (each field a flag of ``etc-marl train --recipe evolution``)."""
 
-    objective: str = "periodic"  # "periodic": log(messages / periodic's as good), "tradeoff": C(w) with α
+    objective: str = "periodic"  # "periodic"/"baselines": log(messages / periodic's / any rule's as good), "tradeoff"
     alpha: float = 0.5  # "tradeoff": weight of log P (P_T and P_tail each) against log messages in C(w)
     pool: int = 48  # "periodic": the fixed training draws (periodic front run once), sampled per generation
     max_error: float | None = None  # "periodic": P_T and P_tail above this × always's on a draw are penalised
@@ -76,12 +85,39 @@ class EvolutionConfig:
     validation_draws: int = 16
     seed: int = 0
     init: str | None = None  # a LearnedPolicy .npz (broadcast mode) to start from, e.g. a DAgger student
+    init_period: int | None = None  # without init: start from "broadcast when K slots passed since my last" (D44)
+    cap: str = "draw"  # max_error on each draw's P, or ("mean") on their geometric mean over the draws
+    select: str = "objective"  # the validation score kept: the objective's, or "baselines" (D46: median vs every rule)
+    action_mode: str = "broadcast"  # "eta": the policy sets agent i's Theorem 1 threshold η each slot (D45)
+    eta_max: float = 10.0  # "eta": η ∈ [0, eta_max], from the unit output a ∈ [−1, 1] (clipped)
+    init_eta: float = 1.25  # "eta" without init: start from the constant η (the analytic trigger at that η)
 
     def __post_init__(self) -> None:
+        k = self.init_period
+        if k is not None and (isinstance(k, bool) or not isinstance(k, int) or k < 2):
+            raise ValueError(f"init_period: got {k!r}, expected None or an integer >= 2 (slots)")
+        if k is not None and self.init is not None:
+            raise ValueError(f"init_period: got {k!r} beside init {self.init!r}, expected one start only")
         if self.max_error is not None and not (
             isinstance(self.max_error, int | float) and math.isfinite(self.max_error) and self.max_error >= 1
         ):
             raise ValueError(f"max_error: got {self.max_error!r}, expected None or a number >= 1 (× always's P)")
+        if self.cap not in CAPS:
+            raise ValueError(f"cap: got {self.cap!r}, expected one of {CAPS}")
+        if self.select not in SELECTIONS:
+            raise ValueError(f"select: got {self.select!r}, expected one of {SELECTIONS}")
+        if self.select == "baselines" and self.objective == "tradeoff":
+            raise ValueError("select: got 'baselines', expected 'objective' with the tradeoff objective")
+        if self.action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode: got {self.action_mode!r}, expected one of {ACTION_MODES}")
+        if self.action_mode == "eta" and self.init_period is not None:
+            raise ValueError(f"init_period: got {self.init_period!r}, expected None in the eta action mode")
+        ok = isinstance(self.eta_max, int | float) and not isinstance(self.eta_max, bool) and self.eta_max > 0
+        if not ok or not math.isfinite(self.eta_max):
+            raise ValueError(f"eta_max: got {self.eta_max!r}, expected a finite number > 0")
+        ok = isinstance(self.init_eta, int | float) and not isinstance(self.init_eta, bool)
+        if not ok or not 0.0 <= self.init_eta <= self.eta_max:
+            raise ValueError(f"init_eta: got {self.init_eta!r}, expected a number in [0, eta_max = {self.eta_max}]")
         if self.objective not in OBJECTIVES:
             raise ValueError(f"objective: got {self.objective!r}, expected one of {OBJECTIVES}")
         for name in ("generations", "population", "draws", "validate_every", "validation_draws", "pool"):
@@ -123,12 +159,34 @@ def _two_logits(layers):
     return [*layers[:-1], (np.concatenate([np.zeros_like(W), W]), np.concatenate([np.zeros_like(b), b]))]
 
 
+def _widened(policy: LearnedPolicy, dim: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``policy``'s layers reading observations of width ``dim``: a layout-1 policy (OBS_DIM inputs) started on
+    a channel with acknowledgements (layout 2, D40) gets zero weights on the appended fields, so it starts as
+    the same decisions; a layout-2 policy cannot start where there is no ack field."""
+    W0, b0 = policy.layers[0]
+    if W0.shape[1] == dim:
+        return policy.layers
+    if W0.shape[1] > dim:
+        raise ValueError(
+            f"init: {policy.path} reads {W0.shape[1]} observation entries (layout 2, channel acknowledgements), "
+            f"the family's observation has {dim}: start from a layout-1 policy or train on a channel with ack = true"
+        )
+    W0 = np.concatenate([W0, np.zeros((W0.shape[0], dim - W0.shape[1]))], axis=1)
+    return [(W0, b0), *policy.layers[1:]]
+
+
 # -- evaluation -------------------------------------------------------------------------------------------
 def evaluate_population(
-    weights: np.ndarray, sizes: Sequence[int], scenarios: Sequence[Scenario], seeds: Sequence[int]
+    weights: np.ndarray,
+    sizes: Sequence[int],
+    scenarios: Sequence[Scenario],
+    seeds: Sequence[int],
+    eta_max: float | None = None,
 ) -> dict[str, np.ndarray]:
     """Run every copy ``weights[c]`` [C, P] on every draw (``scenarios[d]`` on ``seeds[d]``), one episode each.
 
+    The copy's one output z decides: broadcast when z > 0, or — with ``eta_max`` (the eta mode) — z is the
+    unit action of agent i's threshold η = (clip(z, −1, 1) + 1)·eta_max/2 in Theorem 1's condition.
     Returns messages, P_T and P_tail, each [C, D], and the agent-steps run. Copies of one draw share its
     seed, so they meet the same perturbations."""
     C, D = weights.shape[0], len(scenarios)
@@ -156,7 +214,8 @@ def evaluate_population(
                 x = np.tanh(np.matmul(x, W) + b[:, None, :])
             W, b = layers_t[-1]
             z = np.matmul(x, W)[..., 0] + b[:, None, 0]
-            sim.step((z > 0.0) & live[:, None], active=live)
+            send = z > 0.0 if eta_max is None else sim.trigger(eta=eta_from_action(z, eta_max, unit=True))
+            sim.step(send & live[:, None], active=live)
             P[k, live] = sim.P[live]
             sent[live] += sim.delivered[live].sum(axis=1)
             steps += int(live.sum()) * sim.N
@@ -197,30 +256,90 @@ def periodic_fronts(scenarios: Sequence[Scenario], seeds: Sequence[int]) -> dict
     }
 
 
-def periodic_cost(res: dict, front: dict, cols: np.ndarray, max_error: float | None = None) -> np.ndarray:
+#: the rules a "baselines" front holds, each one a front of its own (the comparison's grids, D43, random aside)
+FRONT_KINDS = ("periodic", "relative", "static", "analytic", "dynamic")
+
+
+def baseline_fronts(scenarios: Sequence[Scenario], seeds: Sequence[int]) -> dict[str, np.ndarray]:
+    """Each draw's fronts of every deployable rule the comparison judges a learned point against (D43, D46):
+    periodic (never, the family's periods and the sparse ones, always), relative (with the sparse σ), static,
+    analytic over η and dynamic over θ — messages, P_T, P_tail [Q, D] and ``kind`` [Q] (the index of the
+    rule in :data:`FRONT_KINDS`); "always" is the last row."""
+    from etc_marl.analysis.family_compare import (
+        FAMILY_PERIODS,
+        SPARSE_PERIODS,
+        SPARSE_RELATIVE_SIGMAS,
+        family_grid,
+        run_draws,
+    )
+    from etc_marl.baselines import Always, Never, Periodic, RelativeThreshold
+
+    names = [k for k in FRONT_KINDS if k != "periodic"]
+    shortest = min(sc.num_slots for sc in scenarios)
+    points = [("periodic", Never()), *(("periodic", Periodic(k)) for k in FAMILY_PERIODS if k < shortest)]
+    points += [("periodic", Periodic(k)) for k in SPARSE_PERIODS]
+    points += [(label.split(":")[0], make()) for label, make in family_grid(names, scenarios)[1:]]
+    points += [("relative", RelativeThreshold(v)) for v in SPARSE_RELATIVE_SIGMAS]
+    points.append(("periodic", Always()))
+    recs = [run_draws(p, list(scenarios), list(seeds)) for _, p in points]
+    return {
+        "messages": np.array([[r.messages for r in rs] for rs in recs], dtype=np.float64),
+        "P_T": np.array([[r.P_T for r in rs] for rs in recs]),
+        "P_tail": np.array([[r.P_tail for r in rs] for rs in recs]),
+        "diverged": np.array([[r.diverged for r in rs] for rs in recs]),
+        "kind": np.array([FRONT_KINDS.index(k) for k, _ in points]),
+    }
+
+
+def periodic_cost(
+    res: dict,
+    front: dict,
+    cols: np.ndarray,
+    max_error: float | None = None,
+    reduce: str = "mean",
+    cap: str = "draw",
+) -> np.ndarray:
     """Per copy [C]: the mean over draws of log(messages / the messages periodic needs to be as good on the
     draw) — P_T and P_tail each within RTOL (family_compare.periodic_budget, log-log between the schedules
     of ``front``'s columns ``cols``). A copy better than always on a draw is measured against always's
     messages; a diverged one costs +inf. With ``max_error``, 2·log(P/(max_error·P_always)) is added for each
     of P_T and P_tail above that level (the search is held at a useful point of the front instead of its
-    cheap end, where the ratio to periodic is easiest to win)."""
+    cheap end, where the ratio to periodic is easiest to win). A front with ``kind`` (:func:`baseline_fronts`)
+    is measured against the cheapest of its rules as good, each rule interpolated along its own knob (D46).
+    ``reduce="median"``: the median over draws instead of the mean (the comparison's own statistic).
+    ``cap="mean"``: the max_error penalty is on the geometric mean of P/(max_error·P_always) over the draws
+    (2·log of its excess, for each of P_T and P_tail, added to the result) instead of on each draw."""
     from etc_marl.analysis.family_compare import RTOL, periodic_budget
 
     C, D = res["messages"].shape
     out = np.zeros((C, D))
+    kinds = None  # a "baselines" front: one row mask per rule
+    if "kind" in front:
+        kinds = [front["kind"] == k for k in np.unique(front["kind"])]
     for d, col in enumerate(cols):
         m, errs = front["messages"][:, col], np.stack([front["P_T"][:, col], front["P_tail"][:, col]])
         for c in range(C):
             if res["diverged"][c, d]:
                 out[c, d] = math.inf
                 continue
-            budget, _ = periodic_budget(m, errs, np.array([res["P_T"][c, d], res["P_tail"][c, d]]) * (1.0 + RTOL))
+            thresholds = np.array([res["P_T"][c, d], res["P_tail"][c, d]]) * (1.0 + RTOL)
+            if kinds is None:
+                budget, _ = periodic_budget(m, errs, thresholds)
+            else:  # the cheapest rule as good: each rule's front interpolated log-log, the fewest messages
+                ok = ~front["diverged"][:, col]
+                budget = min(periodic_budget(m[q & ok], errs[:, q & ok], thresholds)[0] for q in kinds)
             out[c, d] = math.log(res["messages"][c, d] / (budget if math.isfinite(budget) else m.max()))
-            if max_error is not None:
+            if max_error is not None and cap == "draw":
                 for key in ("P_T", "P_tail"):
                     over = math.log(res[key][c, d] / (max_error * front[key][-1, col]))  # the last schedule: always
                     out[c, d] += 2.0 * max(0.0, over)
-    return out.mean(axis=1)
+    cost = np.median(out, axis=1) if reduce == "median" else out.mean(axis=1)
+    if max_error is not None and cap == "mean":
+        for key in ("P_T", "P_tail"):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                over = np.log(res[key] / (max_error * front[key][-1, cols][None, :])).mean(axis=1)
+            cost = cost + 2.0 * np.maximum(0.0, np.where(np.isfinite(over), over, np.inf))
+    return cost
 
 
 def _always(scenarios, seeds):
@@ -236,10 +355,85 @@ def _always(scenarios, seeds):
     }
 
 
+#: the since-rule's gains: hidden unit 0 is tanh(SINCE_GAIN·(x_since − c)), the logit OUT_GAIN times it
+SINCE_GAIN = 4.0
+OUT_GAIN = 10.0
+
+
+def since_rule(sizes: Sequence[int], period: int, rng: np.random.Generator) -> list[tuple[np.ndarray, np.ndarray]]:
+    """An MLP of ``sizes`` (one logit) that is the local rule "broadcast when ``period`` slots have passed since
+    my last broadcast" — periodic(``period``) written on agent i's own clock (the observation's ``since``,
+    symlog), D44. Hidden unit 0 carries the rule; the other units' input weights are drawn from ``rng``
+    (scale 1/√fan-in) and their output weights are 0, so they start silent and the search can bring the
+    rest of the observation in. The threshold sits halfway (in symlog) between since = period − 2 and
+    period − 1: a decision at since = period − 1 (period slots after the last broadcast) sends."""
+    from etc_marl.core.observation import SLICES
+
+    if len(sizes) < 3 or sizes[-1] != 1:
+        raise ValueError(f"hidden: got {list(sizes[1:-1])}, expected at least one hidden layer for the since-rule")
+    layers = []
+    for a, b in zip(sizes[:-1], sizes[1:], strict=True):
+        layers.append([rng.normal(0.0, 1.0 / math.sqrt(a), (b, a)), np.zeros(b)])
+    j = SLICES["since"].start
+    c = 0.5 * (math.log1p(period - 2) + math.log1p(period - 1))
+    W0, b0 = layers[0]
+    W0[0] = 0.0
+    W0[0, j] = SINCE_GAIN
+    b0[0] = -SINCE_GAIN * c
+    for W, b in layers[1:-1]:  # deeper layers pass unit 0 on (tanh of a saturated unit keeps its sign)
+        W[0] = 0.0
+        W[0, 0] = 3.0
+        b[0] = 0.0
+    W, b = layers[-1]
+    W[:] = 0.0
+    W[0, 0] = OUT_GAIN
+    b[:] = 0.0
+    return [(W, b) for W, b in layers]
+
+
 def _centred_ranks(x: np.ndarray) -> np.ndarray:
     r = np.empty(x.size)
     r[np.argsort(x, kind="stable")] = np.arange(x.size)
     return r / (x.size - 1) - 0.5
+
+
+def initial_weights(cfg: EvolutionConfig, dim: int | None = None) -> tuple[list[int], np.ndarray]:
+    """The search's start (layer sizes, flat parameters): ``init``'s policy, the since-rule (``init_period``),
+    the analytic trigger at ``init_eta`` (eta mode) or a random MLP of ``hidden`` (seeded by ``seed``), reading
+    observations of width ``dim`` (default: layout 1's; layout 2's over a channel with acknowledgements, where
+    a layout-1 ``init`` is widened with zero weights on the ack field, ``_widened``)."""
+    eta = cfg.action_mode == "eta"
+    dim = obs_dim(False) if dim is None else dim
+    if cfg.init is not None:
+        init = LearnedPolicy(cfg.init)
+        if init.action_mode != cfg.action_mode:
+            raise ValueError(
+                f"init: {cfg.init} is an {init.action_mode!r}-mode policy, expected {cfg.action_mode!r} (action_mode)"
+            )
+        if eta and (init.eta_max != cfg.eta_max or init.meta.get("eta_action") != "unit"):
+            raise ValueError(
+                f"init: {cfg.init} maps its action onto η ∈ [0, {init.eta_max}] ({init.meta.get('eta_action')!r}), "
+                f"expected the unit map onto [0, {cfg.eta_max}] (eta_max)"
+            )
+        layers = _widened(init, dim) if eta else _one_logit(_widened(init, dim))
+        sizes = [dim, *[W.shape[0] for W, _ in layers]]
+        w = flatten(layers)
+    elif cfg.init_period is not None:
+        sizes = [dim, *cfg.hidden, 1]
+        w = flatten(since_rule(sizes, cfg.init_period, np.random.default_rng([cfg.seed, 0x1A17])))
+    else:
+        sizes = [dim, *cfg.hidden, 1]
+        rng0 = np.random.default_rng([cfg.seed, 0x1A17])
+        w = np.concatenate(
+            [
+                np.concatenate([rng0.normal(0, 1 / math.sqrt(a), a * b), np.zeros(b)])
+                for a, b in zip(sizes[:-1], sizes[1:], strict=True)
+            ]
+        )
+        if eta:  # the analytic trigger at init_eta: the head's weights 0, its bias the unit action of init_eta
+            w[-(sizes[-2] + 1) :] = 0.0
+            w[-1] = 2.0 * cfg.init_eta / cfg.eta_max - 1.0
+    return sizes, w
 
 
 def evolve(
@@ -256,26 +450,17 @@ def evolve(
         # the same run, perhaps extended: everything but the number of generations must agree
         old = json.loads(conf_file.read_text())
         old["config"]["generations"] = cfg.generations
+        # a run written before a field existed ran at that field's default
+        defaults = json.loads(json.dumps(asdict(EvolutionConfig())))
+        old["config"] = {**{k: defaults[k] for k in conf["config"] if k not in old["config"]}, **old["config"]}
         if old != conf:
             raise ValueError(f"out: {out} holds a run with another family or config; use another folder")
     atomic_write(conf_file, json.dumps(conf, indent=2))
-    if cfg.init is not None:
-        init = LearnedPolicy(cfg.init)
-        if init.action_mode != "broadcast":
-            raise ValueError(f"init: {cfg.init} is an {init.action_mode!r}-mode policy, expected 'broadcast'")
-        layers = _one_logit(init.layers)
-        sizes = [OBS_DIM, *[W.shape[0] for W, _ in layers]]
-        w = flatten(layers)
-    else:
-        sizes = [OBS_DIM, *cfg.hidden, 1]
-        rng0 = np.random.default_rng([cfg.seed, 0x1A17])
-        w = np.concatenate(
-            [
-                np.concatenate([rng0.normal(0, 1 / math.sqrt(a), a * b), np.zeros(b)])
-                for a, b in zip(sizes[:-1], sizes[1:], strict=True)
-            ]
-        )
+    eta = cfg.action_mode == "eta"
+    dim = obs_dim(fam.draw(VALIDATION_SEED).channel.ack)  # layout 2 over a channel with acknowledgements (D40)
+    sizes, w = initial_weights(cfg, dim)
     state_file = out / "state.npz"
+    run_eta = cfg.eta_max if eta else None
     m = np.zeros_like(w)
     v = np.zeros_like(w)
     gen0, best_w, best_cost, steps = 0, w.copy(), math.inf, 0
@@ -285,28 +470,49 @@ def evolve(
             gen0, best_w, best_cost, steps = int(z["gen"]), z["best_w"], float(z["best_cost"]), int(z["steps"])
     val_seeds = list(range(VALIDATION_SEED, VALIDATION_SEED + cfg.validation_draws))
     val_sc = fam.draws(val_seeds)
-    periodic = cfg.objective == "periodic"
+    periodic = cfg.objective in ("periodic", "baselines")
+    fronts = periodic_fronts if cfg.objective == "periodic" else baseline_fronts
     if periodic:
         pool_seeds = list(range(EVOLUTION_SEED + 100_000 * cfg.seed, EVOLUTION_SEED + 100_000 * cfg.seed + cfg.pool))
         pool_sc = fam.draws(pool_seeds)
-        front_file = out / "periodic_front.npz"
+        front_file = out / ("periodic_front.npz" if cfg.objective == "periodic" else "baseline_front.npz")
         if front_file.exists():
             with np.load(front_file) as z:
                 front = {k: z[k] for k in z.files}
         else:
-            front = periodic_fronts(pool_sc, pool_seeds)
+            front = fronts(pool_sc, pool_seeds)
             atomic_write(front_file, lambda fh: np.savez(fh, **front))
-        val_front = periodic_fronts(val_sc, val_seeds)
+        val_file = out / "validation_front.npz"  # kept too: a resumed run does not pay for it again
+        every_rule = "baselines" in (cfg.objective, cfg.select)
+        if every_rule and val_file.exists():
+            with np.load(val_file) as z:
+                val_front = {k: z[k] for k in z.files}
+        else:
+            val_front = (baseline_fronts if every_rule else periodic_fronts)(val_sc, val_seeds)
+            if every_rule:
+                atomic_write(val_file, lambda fh: np.savez(fh, **val_front))
     else:
         val_ref = _always(val_sc, val_seeds)
 
     def cost_of(res, ref_or_front, cols=None):
         if periodic:
-            return periodic_cost(res, ref_or_front, cols, cfg.max_error)
+            return periodic_cost(res, ref_or_front, cols, cfg.max_error, cap=cfg.cap)
         return objective(res, ref_or_front, cfg.alpha)
+
+    def validation_cost(res) -> float:
+        if not periodic:
+            return float(objective(res, val_ref, cfg.alpha)[0])
+        reduce = "median" if cfg.select == "baselines" else "mean"
+        return float(periodic_cost(res, val_front, np.arange(len(val_sc)), cfg.max_error, reduce, cfg.cap)[0])
 
     t0 = time.perf_counter()
     b1, b2 = 0.9, 0.999
+    if gen0 == 0 and cfg.objective == "baselines" and cfg.init is not None:
+        # a refinement (D46): its start is a candidate too, so that it never returns worse than it began
+        val = evaluate_population(w[None], sizes, val_sc, val_seeds, run_eta)
+        steps += val["agent_steps"]
+        best_cost, best_w = validation_cost(val), w.copy()
+        log_progress(out, {"generation": -1, "validation_cost": best_cost, "agent_steps": steps}, log)
     for g in range(gen0, cfg.generations):
         gen_rng = np.random.default_rng([cfg.seed, g, 0xE5])
         if periodic:  # this generation's draws: a sample of the pool, whose periodic fronts are known
@@ -318,7 +524,7 @@ def evolve(
             scs = fam.draws(seeds)
         eps = gen_rng.standard_normal((cfg.population, w.size))
         cands = np.concatenate([w[None], w + cfg.sigma * eps, w - cfg.sigma * eps])
-        res = evaluate_population(cands, sizes, scs, seeds)
+        res = evaluate_population(cands, sizes, scs, seeds, run_eta)
         steps += res["agent_steps"]
         cost = cost_of(res, front, cols) if periodic else cost_of(res, _always(scs, seeds))
         ok = np.isfinite(cost)
@@ -338,9 +544,9 @@ def evolve(
             "wall_s": round(time.perf_counter() - t0, 1),
         }
         if (g + 1) % cfg.validate_every == 0 or g + 1 == cfg.generations:
-            val = evaluate_population(w[None], sizes, val_sc, val_seeds)
+            val = evaluate_population(w[None], sizes, val_sc, val_seeds, run_eta)
             steps += val["agent_steps"]
-            vc = float((cost_of(val, val_front, np.arange(len(val_sc))) if periodic else cost_of(val, val_ref))[0])
+            vc = validation_cost(val)
             row["validation_cost"] = vc
             if vc < best_cost:
                 best_cost, best_w = vc, w.copy()
@@ -354,5 +560,10 @@ def evolve(
         "agent_steps": steps,
         "wall_seconds_last_session": round(time.perf_counter() - t0, 1),
     }
-    path = export_student(_two_logits(unflatten(best_w, sizes)), out / "policy.npz", meta)
+    if eta:  # the mean η as LearnedPolicy's eta head (unit map); a vanishing log_std: sampling is the mean
+        meta.update(action_mode="eta", eta_max=float(cfg.eta_max), eta_action="unit")
+        arrays = {"log_std": np.array([LOG_STD_ETA])}
+        path = export_student(unflatten(best_w, sizes), out / "policy.npz", meta, arrays)
+    else:
+        path = export_student(_two_logits(unflatten(best_w, sizes)), out / "policy.npz", meta)
     return LearnedPolicy(path)

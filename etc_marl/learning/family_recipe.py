@@ -4,10 +4,15 @@ Two stages, each resumable in its own folder under ``out``:
 
 1. ``out/dagger/`` — the privileged lookahead teacher (:mod:`etc_marl.baselines.teacher`) distilled into a
    local MLP with DAgger (:mod:`etc_marl.learning.dagger`): a student that already broadcasts when the
-   transient calls for it. Skipped when ``init`` names a policy to start from.
+   transient calls for it. Skipped when ``init`` names a policy to start from, or ``init_period`` asks for
+   the since-rule (periodic on agent i's own clock, D44) as the start, or in the eta action mode (D45).
 2. ``out/evolution/`` — that student fine-tuned with the evolution strategy of
    :mod:`etc_marl.learning.evolution` on the family's own yardstick: on each training draw, its messages
    against those the periodic schedule as good on that draw needs.
+3. ``out/refine/`` (with ``refine_generations``) — the search continued from stage 2's policy against the
+   cheapest of every deployable rule as good (D46). It must start past stage 2: from a student that is worse
+   than every rule, the search falls onto "never", which is its own cheapest rule as good (cost 0, a flat
+   plateau for the ranks).
 
 The policy is ``out/policy.npz`` + ``out/policy.json`` (the evolution stage's best on the validation
 draws), a :class:`etc_marl.baselines.learned.LearnedPolicy`: local observation only, any team size.
@@ -17,8 +22,9 @@ from __future__ import annotations
 
 import json
 import shutil
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import Literal
 
 from etc_marl.baselines.learned import LearnedPolicy
 from etc_marl.learning.dagger import DaggerConfig, distil
@@ -38,6 +44,14 @@ class FamilyTrainConfig:
     """seed of the training draws, the teacher's data and the search (the same seed gives the same policy)"""
     init: str | None = None
     """a broadcast-mode policy .npz to fine-tune instead of distilling the teacher first"""
+    init_period: int | None = None
+    """start the search from the local rule "broadcast K slots after my last broadcast" (periodic(K) on agent
+    i's own clock) instead of the teacher's student (D44; default: the student)"""
+    action_mode: Literal["broadcast", "eta"] = "broadcast"
+    """"eta": the policy sets agent i's Theorem 1 threshold η each slot, searched from the analytic trigger
+    at init_eta (no teacher stage; D45)"""
+    init_eta: float = 1.25
+    """the eta mode's start: Theorem 1's condition at this η on every agent"""
     kappa: float = 0.01
     """the teacher's κ: a message must lower the team's lookahead P by this fraction"""
     horizon: int = 40
@@ -54,8 +68,21 @@ class FamilyTrainConfig:
     """training draws per generation, sampled from the pool"""
     pool: int = 64
     """training draws whose periodic fronts the evolution stage measures against"""
+    objective: Literal["periodic", "baselines"] = "periodic"
+    """the search's yardstick on each training draw: the periodic schedule as good, or the cheapest of every
+    deployable rule as good (periodic, relative, static, analytic, dynamic; D46)"""
+    select: Literal["objective", "baselines"] = "objective"
+    """which generation is kept: the lowest objective on the validation draws, or ("baselines") the lowest
+    median log ratio to the cheapest of every deployable rule as good there (D46)"""
+    validation_draws: int = 16
+    """validation draws (900 000 + k) the kept generation is chosen on"""
+    refine_generations: int = 0
+    """a third stage (OUT/refine/): that many more generations from the second stage's policy against the
+    cheapest of every deployable rule as good (objective "baselines", D46); 0: none"""
     max_error: float | None = None
     """hold the policy at P_T, P_tail ≤ this × always-broadcast's on each draw (penalised above; default: none)"""
+    cap: Literal["draw", "mean"] = "draw"
+    """max_error holds each draw's P, or ("mean") the geometric mean of P/always over a generation's draws"""
     sigma: float = 0.05
     """the evolution strategy's perturbation (parameter units)"""
     lr: float = 0.03
@@ -72,23 +99,36 @@ class FamilyTrainConfig:
             seed=self.seed,
         )
 
-    def evolution(self, init: str) -> EvolutionConfig:
+    def evolution(self, init: str | None, since: bool = True) -> EvolutionConfig:
         return EvolutionConfig(
-            objective="periodic",
+            objective=self.objective,
+            select=self.select,
+            validation_draws=self.validation_draws,
             generations=self.generations,
             population=self.population,
             draws=self.draws,
             pool=self.pool,
             max_error=self.max_error,
+            cap=self.cap,
             sigma=self.sigma,
             lr=self.lr,
             seed=self.seed,
             init=init,
+            init_period=self.init_period if since else None,
+            action_mode=self.action_mode,
+            init_eta=self.init_eta,
         )
 
+    def refine(self, init: str) -> EvolutionConfig:
+        """The third stage: the second's search continued against every rule (objective "baselines")."""
+        return replace(self.evolution(init, since=False), objective="baselines", generations=self.refine_generations)
+
     def __post_init__(self) -> None:
+        r = self.refine_generations
+        if isinstance(r, bool) or not isinstance(r, int) or r < 0:
+            raise ValueError(f"refine_generations: got {r!r}, expected an integer >= 0")
         self.dagger()  # each stage validates its own fields, naming them
-        self.evolution(self.init or "")
+        self.evolution(self.init or ("" if self.init_period is None else None))
 
 
 def train_family(family_spec, cfg: FamilyTrainConfig | None = None, log=print) -> LearnedPolicy:
@@ -101,15 +141,24 @@ def train_family(family_spec, cfg: FamilyTrainConfig | None = None, log=print) -
     out = Path(cfg.out or f"results/train-{path_component(fam.name)}")
     out.mkdir(parents=True, exist_ok=True)
     init = cfg.init
-    if init is None:
+    if init is None and cfg.init_period is None and cfg.action_mode == "broadcast":
         student = distil(fam, out / "dagger", cfg.dagger(), log=log)
         init = str(student.path)
     policy = evolve(fam, out / "evolution", cfg.evolution(init), log=log)
+    if cfg.refine_generations > 0:
+        policy = evolve(fam, out / "refine", cfg.refine(str(policy.path)), log=log)
     for suffix in (".npz", ".json"):
         shutil.copyfile(policy.path.with_suffix(suffix), (out / "policy").with_suffix(suffix))
     side = out / "policy.json"
     meta = json.loads(side.read_text())
-    meta["recipe"] = "family: dagger + evolution" if cfg.init is None else "family: evolution"
+    if cfg.init_period is not None:
+        meta["recipe"] = f"family: evolution from the since-rule (period {cfg.init_period})"
+    elif cfg.action_mode == "eta" and cfg.init is None:
+        meta["recipe"] = f"family: evolution of η from the analytic trigger (η = {cfg.init_eta:g})"
+    else:
+        meta["recipe"] = "family: dagger + evolution" if cfg.init is None else "family: evolution"
+    if cfg.refine_generations > 0:
+        meta["recipe"] += " + refinement against every rule"
     meta["family_config"] = asdict(cfg)
     atomic_write(side, json.dumps(meta, indent=2))
     return LearnedPolicy(out / "policy.npz")
