@@ -53,6 +53,7 @@ def ack_policy(tmp_path_factory) -> LearnedPolicy:
     """A policy trained for seconds by the recipe on the ack-on family, its missions shortened to T = 2 s and
     N = 4 (the channel as in the file): DAgger (2 iterations of one draw, a 5-slot lookahead) then one
     generation of the evolution strategy (whose periodic fronts of the validation draws cost the most)."""
+    pytest.importorskip("torch", reason="the DAgger stage fits the student with torch (the rl extra)")
     spec = Family.load(LOSS30_ACK).spec
     spec.update(T=2.0, formation={"polygon": {**spec["formation"]["polygon"], "N": 4}})
     out = tmp_path_factory.mktemp("loss30-ack")
