@@ -311,3 +311,20 @@ def test_scenario_files_are_read_relative_to_the_spec(tmp_path, monkeypatch):
     t = rows(run_sweep(spec, tmp_path / "o", progress=False).table)
     assert [r["scenario"] for r in t] == ["short.toml"] * 2  # as the spec names it
     assert [r["num_slots"] for r in t] == [100, 100] and [r["messages"] for r in t] == [6 * 20] * 2
+
+
+def test_the_progress_lines_count_batches_and_those_read_back(tmp_path):
+    """The sweep's progress counts batches (not the comparison's points) and says which were read back."""
+    pytest.importorskip("pyarrow")
+    import io
+
+    from etc_marl.sweep import run_sweep
+
+    spec, out = write(tmp_path, SPEC), tmp_path / "out"
+    run_sweep(spec, out, progress=False)
+    next(iter(sorted((out / "batches").glob("*.parquet")))).unlink()
+    log = io.StringIO()
+    run_sweep(spec, out, resume=True, progress=None, log=log)  # not a terminal: plain lines
+    lines = log.getvalue().splitlines()
+    assert lines[-1].startswith("sweep small: done, 8 batches (1 evaluated, 7 from their files) in ")
+    assert any(ln.startswith("sweep small: 8/8 batches (100 %)") for ln in lines[:-1])

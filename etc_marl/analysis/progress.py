@@ -19,7 +19,7 @@ MODES = ("bar", "lines", "off")
 
 
 class Progress:
-    """Counts ``total`` points, of which some come from a cache.
+    """Counts ``total`` points (or batches, ``unit``), of which some come from a cache.
 
     Args:
         total: points expected.
@@ -27,6 +27,8 @@ class Progress:
         mode: "bar", "lines", "off", or None: a bar when ``file`` is a terminal, else lines.
         every: with lines, report each time this fraction more of the points is done (0.1: every 10 %).
         mininterval: the bar's least time between redraws [s].
+        unit: what is counted ("point"; a sweep counts "batch"es, read back from their files).
+        cache: where the read-back ones come from, in the summary line.
     """
 
     def __init__(
@@ -38,6 +40,8 @@ class Progress:
         file: TextIO | None = None,
         every: float = 0.1,
         mininterval: float = 0.5,
+        unit: str = "point",
+        cache: str = "the resume file",
     ):
         self.file = sys.stderr if file is None else file
         if mode is None:
@@ -49,10 +53,11 @@ class Progress:
             raise ValueError(f"every: got {every!r}, expected a fraction in (0, 1]")
         self.total, self.desc, self.mode, self.every = int(total), desc, mode, float(every)
         self.done = self.cached = 0
+        self.unit, self.units, self.cache = unit, unit + ("es" if unit.endswith(("s", "sh", "ch", "x")) else "s"), cache
         self._next = self.every
         self._t0 = time.perf_counter()
         self._bar = (
-            tqdm(total=self.total, desc=desc, unit="point", file=self.file, mininterval=mininterval, dynamic_ncols=True)
+            tqdm(total=self.total, desc=desc, unit=unit, file=self.file, mininterval=mininterval, dynamic_ncols=True)
             if mode == "bar"
             else None
         )
@@ -79,7 +84,7 @@ class Progress:
             while self._next * self.total <= self.done:
                 self._next += self.every
             print(
-                f"{self.desc}: {self.done}/{self.total} points ({100.0 * self.done / max(self.total, 1):.0f} %), "
+                f"{self.desc}: {self.done}/{self.total} {self.units} ({100.0 * self.done / max(self.total, 1):.0f} %), "
                 f"{self.elapsed:.1f} s, last {label}",
                 file=self.file,
                 flush=True,
@@ -92,8 +97,8 @@ class Progress:
         if self.mode == "off":
             return
         print(
-            f"{self.desc}: done, {self.done} points ({self.done - self.cached} evaluated, {self.cached} from the "
-            f"resume file) in {self.elapsed:.1f} s" + (f"; {note}" if note else ""),
+            f"{self.desc}: done, {self.done} {self.units} ({self.done - self.cached} evaluated, {self.cached} from "
+            f"{self.cache}) in {self.elapsed:.1f} s" + (f"; {note}" if note else ""),
             file=self.file,
             flush=True,
         )

@@ -148,7 +148,14 @@ def run_sweep(
         return out / "batches" / f"{key}.parquet"
 
     pending = [b for b in batches if not path(b.key).exists()]
-    bar = Progress(len(batches), f"sweep {spec.name}", mode={None: None, True: "bar", False: "off"}[progress], file=log)
+    bar = Progress(
+        len(batches),
+        f"sweep {spec.name}",
+        mode={None: None, True: "bar", False: "off"}[progress],
+        file=log,
+        unit="batch",
+        cache="their files",
+    )
     for b in batches:
         if path(b.key).exists():
             bar.step(b.point.label, cached=True)
