@@ -36,7 +36,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from bench_scaleout_rl import rllib_section, torchrl_section  # beside this file (run as a script)
+from bench_scaleout_rl import load, rllib_section, torchrl_section  # beside this file (run as a script)
 
 SWEEP_SPEC = """
 name = "bench-scaleout"
@@ -49,10 +49,6 @@ analytic = [1.0, 5.0]
 periodic = [5, 10, 20]
 relative = [0.1]
 """
-
-
-def load() -> str:
-    return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
 def descendants_cpu() -> dict[str, float]:

@@ -1,8 +1,8 @@
 """Scale-out into the MARL libraries: RLlib and TorchRL/BenchMARL throughput (docs/PERFORMANCE.md, "RLlib and
 TorchRL").
 
-Two sections, each a function ``NAME_section(args=None) -> dict`` (for ``benchmarks/bench_scaleout.py``'s
-``SECTIONS``):
+Two sections, each a function ``NAME_section(args=None) -> dict`` in ``benchmarks/bench_scaleout.py``'s
+``SECTIONS`` (which runs them; run as a script, this file runs those two through it):
 
 * ``rllib`` — PPO on the new API stack with one shared policy (:func:`etc_marl.envs.rllib.ppo_config`) on the
   DI formation (T = 2 s, 199 decisions per episode), at 0 env runners (sampling in the driver, whose torch runs
@@ -26,12 +26,9 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
-import json
 import os
-import platform
 import tempfile
 import time
-from collections.abc import Callable
 
 import etc_marl
 
@@ -204,26 +201,10 @@ def _mappo(frames: int) -> dict:
     }
 
 
-#: the sections, in the order they run
-SECTIONS: dict[str, Callable[[argparse.Namespace | None], dict]] = {"rllib": rllib_section, "torchrl": torchrl_section}
+if __name__ == "__main__":  # bench_scaleout.py runs every scale-out section; here its two RL ones by default
+    import sys
 
+    from bench_scaleout import main
 
-def main(argv: list[str] | None = None) -> dict:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--sections", default=",".join(SECTIONS), help=f"comma-separated, from {', '.join(SECTIONS)}")
-    p.add_argument("--quick", action="store_true", help="fewer timed iterations and repeats")
-    p.add_argument("--json", action="store_true", help="print the results as one JSON object at the end")
-    args = p.parse_args(argv)
-    names = [s for s in args.sections.split(",") if s]
-    bad = [s for s in names if s not in SECTIONS]
-    if bad:
-        p.error(f"--sections: got {bad[0]!r}, expected names from {list(SECTIONS)}")
-    print(f"{platform.machine()}, nproc {os.cpu_count()}, Python {platform.python_version()}, load {load()}")
-    results = {name: SECTIONS[name](args) for name in names}
-    if args.json:
-        print(json.dumps(results, indent=1))
-    return results
-
-
-if __name__ == "__main__":
-    main()
+    given = any(a.startswith("--sections") for a in sys.argv[1:])
+    main(sys.argv[1:] if given else ["--sections", "rllib,torchrl", *sys.argv[1:]])
