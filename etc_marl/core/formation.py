@@ -229,13 +229,12 @@ def formation_gradient_bar(i, Xb, est, rows, n, p, qi, qdi, offsets, graph, k0, 
 
     Agent i's estimate of its neighbour j (CSR entry e) is row j of the episode's state Xb [N, S] when every
     neighbour of j shares one estimate of j (eq. (35); est, rows None), or row rows[e] of the per-edge
-    estimates est [M, S] when they do not (D38; edges.estimates, edges.neighbour_row). offsets [N, n]; qi, qdi,
+    estimates est [M, S] when they do not (D38; edges.neighbour). offsets [N, n]; qi, qdi,
     eps_i, epsd_i are 3-tuples.
     """
     QH = layout.q_hat(n, p)
     QHD = layout.qd_hat(n, p)
     nbr_ptr, nbr_idx, nbr_w = graph.nbr_ptr, graph.nbr_idx, graph.nbr_w
-    src = edges.estimates(est, Xb)
     g0 = k0 * eps_i[0]
     g1 = k0 * eps_i[1]
     g2 = k0 * eps_i[2]
@@ -244,7 +243,7 @@ def formation_gradient_bar(i, Xb, est, rows, n, p, qi, qdi, offsets, graph, k0, 
     d2 = k0 * epsd_i[2]
     for e in range(nbr_ptr[i], nbr_ptr[i + 1]):
         j = nbr_idx[e]
-        r = edges.neighbour_row(rows, e, j)
+        src, r = edges.neighbour(est, Xb, rows, e, j)
         w = nbr_w[e]
         g0 += w * (qi[0] - src[r, QH] - (offsets[i, 0] - offsets[j, 0]))
         g1 += w * (qi[1] - src[r, QH + 1] - (offsets[i, 1] - offsets[j, 1]))

@@ -102,7 +102,7 @@ class Scratch(NamedTuple):
     stages: np.ndarray  # [W, 6, N, S] float64: x(t₀), the RK4 trial state and k₁…k₄
     Y: np.ndarray  # [W, n, p] float64, the regressor Y(q, q̇, x₁, x₂)
     edge_stages: np.ndarray  # [W, 6, M, S] float64: the same stages of the per-edge estimates (width 1 unused)
-    edge_canon: np.ndarray  # [W, M] int64, the first edge holding the same estimate as edge e (edges.deliver)
+    edge_canon: np.ndarray  # [W, M + 1] int64, which estimate edge e holds this slot, and their count (edges.deliver)
 
 
 class Outputs(NamedTuple):

@@ -234,7 +234,7 @@ def _episode_slot(b, w, ep, broadcast, dist, missions, graphs, prm, scratch, out
                 thm[i, k] = Xb[i, TH + k]
     estages = scratch.edge_stages[w]
     canon = scratch.edge_canon[w]
-    edge_ops.deliver(edges, b, estages, canon, graph, QH, TH, p)  # and keep their x(t₀)
+    edge_ops.deliver(edges, b, Xb, thm, estages, canon, graph, QH, TH, p)  # which estimate each edge holds
     stages = scratch.stages[w]
     x0 = stages[X0]
     xt = stages[XT]
@@ -283,16 +283,18 @@ def _episode_slot(b, w, ep, broadcast, dist, missions, graphs, prm, scratch, out
         for k in range(S):
             if not (abs(Xb[i, k]) <= prm.bound):  # also catches NaN
                 bad = True
-    if edge_ops.out_of_bound(edges, b, graph, QH, prm.bound):
+    if edge_ops.out_of_bound(edges, b, canon, graph, QH, prm.bound):
         bad = True
     t_obs = t1
     if bad:
         for i in range(N):
             for k in range(S):
                 Xb[i, k] = x0[i, k]
-        edge_ops.restore(edges, b, estages, graph, QH)
+        edge_ops.restore(edges, b, estages, canon, graph, QH)
         out.diverged[b] = True
         t_obs = t0
+    else:
+        edge_ops.finish(edges, b, Xb, canon, graph, QH)  # every edge's row takes its estimate
     est, rows = edge_ops.observed(edges, b)
     _observe_episode(b, Xb, est, rows, t_obs, q1s0, agents, graph, prm, Y, out, model)
     # Theorem 1's decision for the next slot, from the sides just computed (a diverged episode sends nothing)
@@ -541,5 +543,5 @@ def empty_scratch(N: int, n: int, p: int, M: int = 1) -> Scratch:
         stages=np.zeros((threads, N_STAGE, N, S)),
         Y=np.zeros((threads, n, p)),
         edge_stages=np.zeros((threads, N_STAGE, max(1, M), S)),
-        edge_canon=np.zeros((threads, max(1, M)), dtype=np.int64),
+        edge_canon=np.zeros((threads, max(1, M) + 1), dtype=np.int64),
     )

@@ -63,9 +63,9 @@ def trigger_sides(
     dv = vec3.sub(qdi, qsd)
     # Σ_j k_ji (‖q̂̇_j^i‖ + η₂)²: agent i's estimates of its neighbours' velocities (K symmetric)
     sk = 0.0
-    src = edges.estimates(est, Xb)
     for e_ in range(nbr_ptr[i], nbr_ptr[i + 1]):
-        a = vec3.norm(vec3.load(src, edges.neighbour_row(rows, e_, nbr_idx[e_]), QHD, n)) + eta2
+        src, r_ = edges.neighbour(est, Xb, rows, e_, nbr_idx[e_])
+        a = vec3.norm(vec3.load(src, r_, QHD, n)) + eta2
         sk += nbr_w[e_] * a * a
     # w = ‖ |Y_i| Δθ_i,max ‖ with Y_i = Y(q_i, q̇_i, p̄̇_i, p̄_i) (eq. 30)
     regressor3(model, qi, qdi, pbd, pb, Y)
