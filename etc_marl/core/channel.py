@@ -87,7 +87,7 @@ def empty_state(B: int, N: int, M: int, H: int, width: int) -> ChannelState:
     )
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _link_step(kind, loss, seed, link, k, bad):
     """The Gilbert–Elliott state of a link at slot k from its state at k − 1 (bernoulli, perfect: unchanged)."""
     if kind != GILBERT_ELLIOTT:
@@ -103,7 +103,7 @@ def _link_step(kind, loss, seed, link, k, bad):
     return u < p_gb
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def route(keys, slots, active, broadcast, X, width, nbr_ptr, nbr_idx, law_t, state_t, arrive, content, version):
     """The deliveries of the coming slot of every active episode b (its slot k = slots[b]).
 
@@ -114,6 +114,8 @@ def route(keys, slots, active, broadcast, X, width, nbr_ptr, nbr_idx, law_t, sta
     version [B, M] (which message each edge holds and since when: k·128 + its age, unique as delays stay below
     128 slots) and state.lost / state.acked. At k = 0 every message is delivered at once (the initialisation, D8).
     ``law_t`` and ``state_t`` are the two as plain tuples (named again here: kernels module docstring).
+    Compiled without numba's runtime, as the kernels: it allocates nothing, and with the runtime every episode's
+    views of the law and the state were reference-counted (≈ 1 % of a per-edge slot, perf).
     """
     law = ChannelLaw(*law_t)
     state = ChannelState(*state_t)
