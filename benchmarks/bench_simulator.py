@@ -13,8 +13,8 @@ Lissajous or legs reference), against their draws alone (``--families`` chooses)
 
 Channels (D37, D38): at N = 6, the per-edge estimates over a perfect channel (``per_edge=True``: the shared
 path's numbers at the per-edge cost), 10 % Bernoulli loss and a 2-slot delay, against the shared path, each
-configuration in turn, twice (``--only channel``). Target (issue 13): per-edge at most 2× the per-agent cost
-per agent-slot.
+configuration in turn, twice (``--only channel``), with the machine's load average beside each row. Target
+(issue 13): per-edge at most 2× the per-agent cost per agent-slot (CPU time, so the threaded kernel's waits count).
 
 Targets (issue 2): DI, accurate estimator, B = 4096: ≥ 5 M agent-slots/s; B = 1: ≥ 20 000 episode-slots/s.
 Scenario families: a mixed batch costs at most 10 % more per agent-slot than a single-scenario batch.
@@ -164,7 +164,7 @@ def channel_rows(min_s: float, repeats: int) -> list[dict]:
             got: dict[str, list[dict]] = {label: [] for label, _, _ in runs}
             for _ in range(repeats):
                 for label, sc, pe in runs:
-                    got[label].append(measure(sc, B, min_s, per_edge=pe))
+                    got[label].append(dict(measure(sc, B, min_s, per_edge=pe), load=os.getloadavg()[0]))
             ref = float(np.mean([r["cpu_us_per_agent_slot"] for r in got["shared (perfect)"]]))
             for label, rs in got.items():
                 cpu = float(np.mean([r["cpu_us_per_agent_slot"] for r in rs]))
@@ -177,6 +177,7 @@ def channel_rows(min_s: float, repeats: int) -> list[dict]:
                         agent_slots_per_s=float(np.mean([r["agent_slots_per_s"] for r in rs])),
                         cpu_us_per_agent_slot=cpu,
                         cpu_ratio_vs_shared=cpu / ref,
+                        load=float(np.mean([r["load"] for r in rs])),
                     )
                 )
     return rows
@@ -214,7 +215,7 @@ def main() -> None:
             print(
                 f"{r['model']} {r['estimator']:9s} B={r['B']:5d}  {r['label']:24s} agent-slots/s "
                 f"{r['agent_slots_per_s']:>12,.0f}   CPU µs/agent-slot {r['cpu_us_per_agent_slot']:.3f} "
-                f"({r['cpu_ratio_vs_shared']:.2f}× shared)",
+                f"({r['cpu_ratio_vs_shared']:.2f}× shared)  load {r['load']:.1f}",
                 flush=True,
             )
         rows += chan
