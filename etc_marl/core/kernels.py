@@ -17,7 +17,8 @@ reaches every neighbour at once (the paper's A6). Over a lossy or delayed channe
 holds: (q̂, q̂̇, θ̂) of X is then agent i's self-estimate q̂_i^i alone — reset whenever i sends, whoever
 receives; it feeds i's trigger (D39) — and each receiver keeps its own estimate of each neighbour in
 ``Edges.X[B, M, S]``, one row per directed edge, reset by the deliveries :mod:`etc_marl.core.channel` routes
-and integrated beside X with the same RK4 stages; the control law and Theorem 1's Σ_j term read those. The
+and integrated beside X with the same RK4 stages (each distinct estimate once; an edge holding its sender's
+self-estimate reads the agents' own rows: edges.deliver); the control law and Theorem 1's Σ_j term read those. The
 ``*_edges`` entry points take the Edges; the others pass None, for which every per-edge step of
 :mod:`etc_marl.core.edges` compiles to nothing, so the shared path is the code it was before channels. Over
 a perfect channel the per-edge rows equal the shared estimate bit for bit (the same resets, the same
