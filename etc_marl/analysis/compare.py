@@ -6,8 +6,12 @@
 footer that explains the columns) and writes to DIR the summaries (``summary.json``, ``summary.csv``), the
 per-episode records (``records.csv``) and the figures (``front``, ``P_t``, ``raster`` as png, pdf or svg,
 :mod:`etc_marl.analysis.plots`). Means are over the episodes that did not diverge, their count ``n_ok``
-beside them (:mod:`etc_marl.analysis.evaluation`). Finished points are appended to ``DIR/points.jsonl``
-as they complete, and a rerun with the same scenario and seeds skips them (:mod:`etc_marl.analysis.cache`).
+beside them (:mod:`etc_marl.analysis.evaluation`).
+
+Each point is one batch (:mod:`etc_marl.analysis.batches`, D55): its episodes run on a backend — this process,
+or Ray tasks (``--backend ray``, :func:`etc_marl.sweep.backend_runner`) — and its rows are written to
+``DIR/batches/KEY.parquet`` the moment it finishes, KEY a hash of the point, the scenario, the seeds and the
+package version; a rerun reads back the points whose file exists and runs the others (``resume``).
 
 Every point has a label that tells it apart in the table, the files and the legends: ``analytic(5)``,
 ``periodic(20)``, ``random(0.0249)`` … and, for a learned policy, its file (with folders when two files
@@ -20,7 +24,6 @@ import csv
 import hashlib
 import io
 import json
-import sys
 import textwrap
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -28,8 +31,8 @@ from typing import TextIO
 
 import numpy as np
 
-from etc_marl.analysis.cache import PointCache
-from etc_marl.analysis.evaluation import Summary, dominated_by, evaluate, front_keys
+from etc_marl.analysis.batches import BatchStore, BatchTask, Runner, run_tasks
+from etc_marl.analysis.evaluation import Summary, dominated_by, evaluate, front_keys, summarize
 from etc_marl.analysis.metrics import EpisodeRecord
 from etc_marl.analysis.progress import Progress
 from etc_marl.baselines import (
@@ -49,19 +52,21 @@ __all__ = [
     "HELD_OUT_SEED",
     "POLICY_NAMES",
     "SWEPT",
-    "cached_point",
+    "batch_key",
     "csv_text",
     "check_policies",
     "distinct_rates",
     "eta_sweep",
+    "evaluate_columns",
     "knob_grid",
     "learned_label",
     "learned_tags",
-    "open_points",
+    "point_bar",
     "policy_grid",
     "records_json",
     "row_start",
     "run_compare",
+    "run_points",
     "table",
     "write_outputs",
 ]
@@ -173,37 +178,89 @@ def distinct_rates(rates: Sequence[float]) -> list[float]:
     return out
 
 
-def open_points(
-    outdir: Path | None, resume: bool, log: TextIO | None, total: int, title: str, progress: bool | None
-) -> tuple[PointCache, Progress]:
-    """The resume file ``outdir/points.jsonl`` (none without ``outdir``) and the progress bar of a comparison
-    of ``total`` points (``progress``: None a bar on a terminal and lines elsewhere, True the bar, False off)."""
-    cache = PointCache(
-        None if outdir is None else outdir / "points.jsonl", resume=resume, log=sys.stderr if log is None else log
-    )
+def point_bar(log: TextIO | None, total: int, title: str, progress: bool | None) -> Progress:
+    """The progress bar of a comparison of ``total`` points (``progress``: None a bar on a terminal and lines
+    elsewhere, True the bar, False off), on ``log`` (default stderr)."""
     mode = {None: None, True: "bar", False: "off"}[progress]
-    return cache, Progress(total, title, mode=mode, file=log)
+    return Progress(total, title, mode=mode, file=log, cache="their batch files")
 
 
-def cached_point(
-    cache: PointCache, bar: Progress, key: str, label: str, run: Callable[[], Summary], tag: str | None = None
-) -> Summary:
-    """A point's summary: from the resume file under ``key``, else ``run()``'s, tagged and stored; one step of
-    the bar."""
-    s = cache.get(key)
-    cached = s is not None
-    if s is None:
-        s = run()
+#: the layout of a comparison's batch files; part of every key, so a change of layout reruns the points
+BATCH_FORMAT = 1
+
+
+def batch_key(job: str, label: str, what: dict, seeds: Sequence[int]) -> str:
+    """The name of a point's batch file: a hash of the job, the point's label, ``what`` it runs on (the
+    scenario's or family's fields), the seeds, the package version and :data:`BATCH_FORMAT`."""
+    from etc_marl import __version__
+
+    ident = {"format": BATCH_FORMAT, "version": __version__, "job": job, "label": label, "on": what}
+    text = json.dumps(ident, sort_keys=True, default=str) + json.dumps([int(x) for x in seeds])
+    return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+
+def run_points(
+    points: Sequence[tuple[str, Callable[[], Policy], str | None]],
+    task_of: Callable[[str, Policy], BatchTask],
+    summary_of: Callable[[dict[str, list], Policy], Summary],
+    store: BatchStore,
+    types: dict[str, str],
+    bar: Progress,
+    runner: Runner | None = None,
+) -> list[Summary]:
+    """The summaries of ``points`` ((label, factory, tag) each), in order: each point one batch
+    (``task_of(label, policy)``), read back from ``store`` or run by ``runner`` (default this process), its
+    columns turned into its Summary by ``summary_of(columns, policy)`` and tagged; one step of ``bar`` each."""
+    pols = [make() for _, make, _ in points]
+    tasks = [task_of(label, pol) for (label, _, _), pol in zip(points, pols, strict=True)]
+    cols = run_tasks(tasks, store, types, runner=runner, step=lambda t, cached: bar.step(t.label, cached=cached))
+    out = []
+    for c, pol, (_, _, tag) in zip(cols, pols, points, strict=True):
+        s = summary_of(c, pol)
         s.tag = tag
-        cache.put(key, s)
-    s.tag = tag or s.tag
-    bar.step(label, cached=cached)
+        out.append(s)
+    return out
+
+
+#: a preset comparison's batch file: one row per episode, the point's mean curves on every row
+EVALUATE_TYPES = {
+    "label": "string",
+    "policy": "string",
+    "seed": "int64",
+    "messages": "int64",
+    "r_com": "float64",
+    "r_com_excl_t0": "float64",
+    "P_T": "float64",
+    "P_tail": "float64",
+    "eps0_T": "float64",
+    "episode_return": "float64",
+    "diverged": "bool",
+    "P_mean": "list<float64>",
+    "eps0_mean": "list<float64>",
+}
+
+
+def evaluate_columns(task: BatchTask) -> dict[str, list]:
+    """The job of a preset comparison's point (:mod:`etc_marl.analysis.batches`): :func:`evaluate` of the
+    task's policy on its scenario and seeds, as the columns :data:`EVALUATE_TYPES`."""
+    s = evaluate(task.policy, task.scenarios[0], task.seeds)
+    n = len(s.records)
+    cols: dict[str, list] = {"label": [task.label] * n, "policy": [s.policy] * n}
+    for k in EpisodeRecord.SCALARS:
+        cols[k] = [getattr(r, k) for r in s.records]
+    cols["P_mean"] = [s.P_mean.tolist()] * n
+    cols["eps0_mean"] = [s.eps0_mean.tolist()] * n
+    return cols
+
+
+def _evaluated(cols: dict[str, list], pol: Policy, scenario: str) -> Summary:
+    """The Summary of a preset point's batch: :func:`evaluate`'s, rebuilt from its columns."""
+    records = [EpisodeRecord(**{k: cols[k][i] for k in EpisodeRecord.SCALARS}) for i in range(len(cols["seed"]))]
+    s = summarize(records, cols["policy"][0], pol.knob, scenario)
+    s.action_mode = pol.action_mode
+    s.P_mean = np.array(cols["P_mean"][0], dtype=np.float64)
+    s.eps0_mean = np.array(cols["eps0_mean"][0], dtype=np.float64)
     return s
-
-
-def _key(label: str, scenario: Scenario, seeds: list[int]) -> str:
-    h = hashlib.sha1((scenario.to_json() + json.dumps(seeds)).encode()).hexdigest()[:12]
-    return f"{label}@{h}"
 
 
 def run_compare(
@@ -219,14 +276,17 @@ def run_compare(
     fmt: str = "png",
     dpi: int = 110,
     log: TextIO | None = None,
+    runner: Runner | None = None,
 ) -> tuple[list[Summary], list[list[int]]]:
     """Evaluate every policy point on seeds ``first_seed`` … ``first_seed + num_seeds − 1``; returns the
     summaries and, per point, the indices that dominate it.
 
-    ``out``: the output folder (None: nothing written). ``resume``: skip the points already in
-    ``out/points.jsonl`` (False: start that file afresh). ``progress``: None shows a bar on a terminal and
+    ``out``: the output folder (None: nothing written). ``resume``: read back the points whose batch file is
+    in ``out/batches`` (False: delete those files first). ``progress``: None shows a bar on a terminal and
     a line every 10 % elsewhere, True the bar, False nothing; both end with a summary line, on ``log``
-    (default stderr). ``fmt``, ``dpi``: the figures' format (png, pdf, svg) and resolution.
+    (default stderr). ``fmt``, ``dpi``: the figures' format (png, pdf, svg) and resolution. ``runner``: the
+    backend the points run on (:data:`etc_marl.analysis.batches.Runner`; default this process,
+    :func:`etc_marl.sweep.backend_runner` gives Ray's); every backend gives the same numbers.
     """
     from etc_marl.analysis.plots import check_format
 
@@ -241,16 +301,21 @@ def run_compare(
     learned = list(learned or [])
     tags = learned_tags(learned)
     n_random = len([g for g in grid if g[0].startswith("analytic")]) if "random" in names else 0
-    cache, bar = open_points(outdir, resume, log, len(grid) + n_random + len(learned), f"compare {sc.name}", progress)
-    summaries: list[Summary] = []
+    store = BatchStore(outdir, resume=resume)
+    bar = point_bar(log, len(grid) + n_random + len(learned), f"compare {sc.name}", progress)
+    what = json.loads(sc.to_json())
 
-    def point(label: str, make: Callable[[], Policy], tag: str | None = None) -> Summary:
-        return cached_point(cache, bar, _key(label, sc, seeds), label, lambda: evaluate(make(), sc, seeds), tag)
+    def task_of(label: str, pol: Policy) -> BatchTask:
+        key = batch_key("evaluate", label, what, seeds)
+        return BatchTask(key, sc.name, sc.name, {}, label, pol, 0, [sc] * len(seeds), seeds, job=evaluate_columns)
 
-    for label, make in grid:
-        summaries.append(point(label, make))
-    for pol, tag in zip(learned, tags, strict=True):
-        summaries.append(point(learned_label(pol, tag), lambda pol=pol: pol, tag))
+    def points(pts: list) -> list[Summary]:
+        summary_of = lambda cols, pol: _evaluated(cols, pol, sc.name)  # noqa: E731
+        return run_points(pts, task_of, summary_of, store, EVALUATE_TYPES, bar, runner)
+
+    first = [(label, make, None) for label, make in grid]
+    first += [(learned_label(pol, tag), lambda pol=pol: pol, tag) for pol, tag in zip(learned, tags, strict=True)]
+    summaries = points(first)
     if "random" in names:
         # Bernoulli at the per-slot rate each analytic point reached (t = 0 excluded): what timing is worth
         S = sc.num_slots
@@ -262,8 +327,7 @@ def run_compare(
             ]
         )
         bar.set_total(bar.total - (n_random - len(rates)))
-        for p in rates:
-            summaries.append(point(f"random:{p!r}", lambda p=p: RandomRate(p)))
+        summaries += points([(f"random:{p!r}", lambda p=p: RandomRate(p), None) for p in rates])
     keys = front_keys(sc)
     dom = dominated_by([s.mean for s in summaries], keys)
     if outdir is not None:

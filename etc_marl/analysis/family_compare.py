@@ -31,8 +31,9 @@ the reference point, every agent broadcasting every slot):
   (:func:`periodic_budget`), so that the grid of periods does not round the periodic budget up in the
   point's favour: this answers "does event-triggering beat a periodic schedule, and by how much".
 
-Files in ``DIR`` (default results/compare-FAMILY): ``draws.csv`` (first), ``points.jsonl`` (each point as
-it finishes; a rerun with the same family and draws skips them, :mod:`etc_marl.analysis.cache`),
+Files in ``DIR`` (default results/compare-FAMILY): ``draws.csv`` (first), ``batches/KEY.parquet`` (each
+point's draws as one batch, written as it finishes — on this process or on Ray tasks, the sweep's table of
+:mod:`etc_marl.analysis.batches`; a rerun with the same family and draws reads them back, D55),
 ``summary.json``, ``summary.csv``, ``records.csv`` (one row per point and draw, with the ratios and the
 cheapest baseline of that draw) and the figures ``family_front`` and ``family_savings``
 (:mod:`etc_marl.analysis.family_plots`).
@@ -45,7 +46,7 @@ preset comparison runs its seeds, so it gives the preset path's numbers.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
+import functools
 import json
 import math
 import os
@@ -60,9 +61,10 @@ from typing import TextIO
 import numpy as np
 from scipy import stats
 
+from etc_marl.analysis.batches import COLUMNS, RECORD_COLUMNS, BatchStore, BatchTask, Runner, grid_value
 from etc_marl.analysis.compare import (
     POLICY_NAMES,
-    cached_point,
+    batch_key,
     check_policies,
     csv_text,
     distinct_rates,
@@ -70,8 +72,9 @@ from etc_marl.analysis.compare import (
     knob_grid,
     learned_label,
     learned_tags,
-    open_points,
+    point_bar,
     row_start,
+    run_points,
 )
 from etc_marl.analysis.evaluation import Summary, summarize
 from etc_marl.analysis.metrics import EpisodeRecord
@@ -96,6 +99,7 @@ __all__ = [
     "as_family",
     "cheapest_as_good",
     "draw_seeds",
+    "draws_columns",
     "family_grid",
     "family_or_scenario",
     "family_rows",
@@ -534,6 +538,34 @@ def family_rows(summaries: Sequence[Summary], keys: Sequence[str], verdicts: Dra
     return rows
 
 
+def draws_columns(task: BatchTask, *, batch: str = "auto") -> dict[str, list]:
+    """The job of a batch of draws (:mod:`etc_marl.analysis.batches`): :func:`run_draws` on the task's
+    scenarios and seeds, as the table :data:`~etc_marl.analysis.batches.COLUMNS` (a sweep's grid columns
+    after ``name``) — the rows of ``etc-marl sweep`` and of a family comparison."""
+    pol = task.policy
+    records = run_draws(pol, task.scenarios, task.seeds, batch=batch)
+    n = len(records)
+    knob = pol.knob
+    cols: dict[str, list] = {
+        "scenario": [task.scenario] * n,
+        "name": [task.name] * n,
+        **{k: [grid_value(v, t)] * n for k, (v, t) in task.grid.items()},
+        "policy": [pol.name] * n,
+        "knob": [None if knob is None else float(knob)] * n,  # null: a policy without a knob
+        "label": [task.label] * n,
+        "draw": [task.first_draw + d for d in range(n)],
+        "seed": [int(s) for s in task.seeds],
+        "N": [sc.N for sc in task.scenarios],
+        "T": [float(sc.T) for sc in task.scenarios],
+        "num_slots": [sc.num_slots for sc in task.scenarios],
+        "dmax": [float(sc.perturbation.dmax) for sc in task.scenarios],
+        "eta": [float(sc.trigger.eta) for sc in task.scenarios],
+    }
+    for k in RECORD_COLUMNS:
+        cols[k] = [getattr(r, k) for r in records]
+    return cols
+
+
 # ---------------------------------------------------------------------------------------------------
 # The run
 # ---------------------------------------------------------------------------------------------------
@@ -568,10 +600,6 @@ def _draw_row(k: int, seed: int, sc: Scenario) -> dict:
     }
 
 
-def _family_hash(fam: Family, seeds: list[int]) -> str:
-    return hashlib.sha1((json.dumps(fam.to_dict(), sort_keys=True) + json.dumps(seeds)).encode()).hexdigest()[:12]
-
-
 def run_family_compare(
     family_spec: str | Path | Family | Scenario | dict = "di-formation-family",
     policies: Sequence[str] | None = None,
@@ -586,10 +614,12 @@ def run_family_compare(
     dpi: int = 110,
     log: TextIO | None = None,
     batch: str = "auto",
+    runner: Runner | None = None,
 ) -> FamilyComparison:
     """Every policy point on draws ``first_seed`` … ``first_seed + num_draws − 1`` of the family, one episode
-    per draw (module docstring). ``out``, ``resume``, ``progress``, ``fmt``, ``dpi``, ``log`` as in
-    :func:`etc_marl.analysis.compare.run_compare`; ``batch`` as in :func:`run_draws`."""
+    per draw (module docstring). ``out``, ``resume``, ``progress``, ``fmt``, ``dpi``, ``log``, ``runner`` as in
+    :func:`etc_marl.analysis.compare.run_compare`; ``batch`` as in :func:`run_draws`. Each point is one batch
+    of every draw (a random point's stream is seeded by its batch's first seed: one batch keeps its numbers)."""
     from etc_marl.analysis.plots import check_format
 
     fam = as_family(family_spec)
@@ -606,7 +636,7 @@ def run_family_compare(
         outdir.mkdir(parents=True, exist_ok=True)
         draws = [_draw_row(k, s, sc) for k, (s, sc) in enumerate(zip(seeds, scenarios, strict=True))]
         atomic_write(outdir / "draws.csv", csv_text(list(draws[0]), [list(r.values()) for r in draws]))
-    digest = _family_hash(fam, seeds)
+    what = fam.to_dict()
     grid = family_grid(names, scenarios)
     if with_teacher:
         grid += [
@@ -622,25 +652,34 @@ def run_family_compare(
             grid += [(f"relative:{v:g}", lambda v=v: RelativeThreshold(v)) for v in SPARSE_RELATIVE_SIGMAS]
     tags = learned_tags(learned)
     n_random = len([g for g in grid if g[0].startswith("analytic")]) if "random" in names else 0
-    cache, bar = open_points(outdir, resume, log, len(grid) + n_random + len(learned), f"compare {fam.name}", progress)
+    store = BatchStore(outdir, resume=resume)
+    bar = point_bar(log, len(grid) + n_random + len(learned), f"compare {fam.name}", progress)
+    job = draws_columns if batch == "auto" else functools.partial(draws_columns, batch=batch)
 
-    def run(make: Callable[[], Policy]) -> Summary:
-        pol = make()
-        s = summarize(run_draws(pol, scenarios, seeds, batch=batch), pol.name, pol.knob, fam.name)
+    def task_of(label: str, pol: Policy) -> BatchTask:
+        key = batch_key(f"draws:{batch}", label, what, seeds)
+        return BatchTask(key, fam.name, fam.name, {}, label, pol, 0, scenarios, seeds, job=job)
+
+    def summary_of(cols: dict[str, list], pol: Policy) -> Summary:
+        records = [
+            EpisodeRecord(seed=cols["seed"][d], episode_return=math.nan, **{k: cols[k][d] for k in RECORD_COLUMNS})
+            for d in range(len(seeds))
+        ]
+        s = summarize(records, pol.name, pol.knob, fam.name)
         s.action_mode = pol.action_mode
         return s
 
-    def point(label: str, make: Callable[[], Policy], tag: str | None = None) -> Summary:
-        return cached_point(cache, bar, f"{label}@{digest}", label, lambda: run(make), tag)
+    def points(pts: list) -> list[Summary]:
+        return run_points(pts, task_of, summary_of, store, COLUMNS, bar, runner)
 
-    summaries = [point(label, make) for label, make in grid]
-    for pol, tag in zip(learned, tags, strict=True):
-        summaries.append(point(learned_label(pol, tag), lambda pol=pol: pol, tag))
+    first = [(label, make, None) for label, make in grid]
+    first += [(learned_label(pol, tag), lambda pol=pol: pol, tag) for pol, tag in zip(learned, tags, strict=True)]
+    summaries = points(first)
     if "random" in names:
         # Bernoulli at the mean per-slot rate each analytic point reached over the draws (t = 0 excluded)
         rates = distinct_rates([_slot_rate(s, scenarios) for s in summaries if s.policy == "analytic"])
         bar.set_total(bar.total - (n_random - len(rates)))
-        summaries += [point(f"random:{p!r}", lambda p=p: RandomRate(p)) for p in rates]
+        summaries += points([(f"random:{p!r}", lambda p=p: RandomRate(p), None) for p in rates])
     keys = error_keys(scenarios)
     verdicts = draw_verdicts(summaries, keys)
     result = FamilyComparison(

@@ -9,20 +9,69 @@ cache). On a cluster of several machines each machine compiles once, in its firs
 
 Tasks return their rows; the driver writes each batch's file as its task finishes, so the workers need no
 shared file system — only the package (``pip install etc_marl`` on every node) and, for learned or schedule
-policies, nothing else: the policy objects travel with the tasks.
+policies, nothing else: the policy objects travel with the tasks. A worker that cannot import the package (or
+one of its dependencies) stops the run with a :class:`WorkerImportError` that names the module and what to
+install, not the worker's traceback.
 """
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import dataclasses
-from collections.abc import Callable
+import re
+from collections.abc import Callable, Iterator
 
 from etc_marl.core.simulator import system_key
 from etc_marl.sweep.batch import BatchTask, run_batch
-from etc_marl.sweep.extras import import_ray
+from etc_marl.sweep.extras import MissingSweepExtraError, import_ray
 
-__all__ = ["WORKER_ENV", "run_ray", "warm_cache", "worker_options"]
+__all__ = ["WORKER_ENV", "WorkerImportError", "ray_session", "run_ray", "warm_cache", "worker_options"]
+
+
+class WorkerImportError(MissingSweepExtraError):
+    """A Ray worker could not import etc_marl or one of its dependencies (the cluster lacks the package)."""
+
+
+def worker_import_error(err: BaseException) -> WorkerImportError | None:
+    """The clear error for a task that failed because its worker could not import a module (None otherwise):
+    Ray reports it as "The remote function failed to import on the worker … No module named 'etc_marl'"."""
+    found = re.search(r"No module named '([\w.]+)'", str(err))
+    if found is None:
+        return None
+    from etc_marl import __version__
+
+    module = found.group(1)
+    if module.split(".")[0] == "etc_marl":
+        what = f"cannot import etc_marl ({module!r})"
+    else:
+        what = f"cannot import {module!r}, which etc_marl needs"
+    return WorkerImportError(
+        f"the Ray workers {what}: install the package, the driver's version, in the Python environment of every "
+        f"node of the cluster — pip install 'etc_marl[ray]=={__version__}' (or pip install -e PATH of this "
+        "checkout) — and restart the cluster (ray stop; ray start ...), or run with backend 'local'"
+    )
+
+
+@contextlib.contextmanager
+def ray_session(address: str | None = None, workers: int | None = None) -> Iterator[None]:
+    """Ray connected for the block: to the cluster at ``address``, or a local cluster of ``workers`` CPUs (default
+    every core) started for it and shut down after it; a session already open in this process is used as it is
+    (several :func:`run_ray` calls then share one cluster: a comparison's two rounds of points)."""
+    ray = import_ray()
+    started = not ray.is_initialized()
+    if started:
+        kwargs = {"include_dashboard": False, "logging_level": "ERROR"}
+        if address is None:
+            ray.init(num_cpus=workers, **kwargs)
+        else:
+            ray.init(address=address, **kwargs)
+    try:
+        yield
+    finally:
+        if started:
+            ray.shutdown()
+
 
 #: the environment of the workers: one numba thread, numba's own thread pool (no OpenMP), etc_marl serial
 WORKER_ENV = {
@@ -67,19 +116,13 @@ def run_ray(
     """
     ray = import_ray()
     warm_cache(tasks)
-    started = not ray.is_initialized()
-    if started:
-        kwargs = {"include_dashboard": False, "logging_level": "ERROR"}
-        if address is None:
-            ray.init(num_cpus=workers, **kwargs)
-        else:
-            ray.init(address=address, **kwargs)
-    try:
+    own = not ray.is_initialized() and address is None
+    with ray_session(address, workers):
         remote = ray.remote(run_batch).options(**worker_options())
         limit = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
         # on a cluster of our own its CPUs bound the tasks running, and a second task queued per worker leaves no
         # idle gap between two; on someone else's cluster ``workers`` itself is the bound
-        cap = 2 * limit if started and address is None or workers is None else workers
+        cap = 2 * limit if own or workers is None else workers
         queue = list(tasks)
         queue.reverse()  # pop() from the end: submitted in batch order
         running: dict = {}
@@ -90,7 +133,13 @@ def run_ray(
             ready, _ = ray.wait(list(running), num_returns=1)
             for ref in ready:
                 t = running.pop(ref)
-                done(t, ray.get(ref))
-    finally:
-        if started:
-            ray.shutdown()
+                try:
+                    cols = ray.get(ref)
+                except ray.exceptions.RayError as err:
+                    clear = worker_import_error(err)
+                    if clear is None:
+                        raise
+                    for r in running:
+                        ray.cancel(r)
+                    raise clear from None
+                done(t, cols)

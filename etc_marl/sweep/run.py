@@ -28,18 +28,59 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
 
+from etc_marl.analysis.batches import Runner, run_local
 from etc_marl.analysis.compare import csv_text
 from etc_marl.analysis.evaluation import EpisodeRecord, summarize
 from etc_marl.analysis.progress import Progress
-from etc_marl.sweep.batch import RECORD_COLUMNS, BatchTask, run_batch, to_arrow
+from etc_marl.sweep.batch import RECORD_COLUMNS, BatchTask, draws_columns, to_arrow
 from etc_marl.sweep.extras import import_pyarrow
 from etc_marl.sweep.spec import Batch, SweepSpec, load_spec, variant_columns
 from etc_marl.util.atomic import atomic_write
 from etc_marl.util.paths import path_component
 
-__all__ = ["BACKENDS", "SweepResult", "run_sweep", "summary_rows", "summary_text", "tasks_of"]
+__all__ = [
+    "BACKENDS",
+    "SweepResult",
+    "backend_runner",
+    "check_backend",
+    "run_sweep",
+    "summary_rows",
+    "summary_text",
+    "tasks_of",
+]
 
 BACKENDS = ("local", "ray")
+
+
+def check_backend(backend: str, address: str | None = None, workers: int | None = None) -> None:
+    """A ValueError naming the option when ``backend``, ``address`` or ``workers`` is not one a run accepts."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: got {backend!r}, expected one of {BACKENDS}")
+    if address is not None and (not isinstance(address, str) or not address.strip()):
+        raise ValueError(
+            f"address: got {address!r}, expected a Ray cluster's address (auto, HOST:6379, ray://HOST:10001)"
+        )
+    if address is not None and backend != "ray":
+        raise ValueError(f"address: got {address!r}, but the backend is {backend!r}: an address needs backend 'ray'")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ValueError(f"workers: got {workers!r}, expected an integer >= 1")
+    if workers is not None and backend != "ray":
+        raise ValueError(f"workers: got {workers!r}, but the backend is {backend!r}: workers need backend 'ray'")
+
+
+def backend_runner(backend: str = "local", address: str | None = None, workers: int | None = None) -> Runner:
+    """The backend of a run (:data:`etc_marl.analysis.batches.Runner`): "local" runs the batches in this process
+    (:func:`~etc_marl.analysis.batches.run_local`), "ray" as Ray tasks (:func:`~etc_marl.sweep.ray_backend.run_ray`
+    on the cluster at ``address``, or a local one of ``workers`` CPUs). Bad options: a ValueError naming them."""
+    check_backend(backend, address, workers)
+    if backend == "local":
+        return run_local
+    from etc_marl.sweep.ray_backend import run_ray
+
+    def runner(tasks, done):
+        run_ray(tasks, done, address=address, workers=workers)
+
+    return runner
 
 
 @dataclass
@@ -70,7 +111,9 @@ def tasks_of(spec: SweepSpec, batches: list[Batch]) -> list[BatchTask]:
         lo, hi = b.first_draw, b.first_draw + len(b.seeds)
         grid = {f"grid.{k}": (val, types[k]) for k, val in v.values.items()}
         pol, scs = b.point.build(), draws[v.index][lo:hi]
-        out.append(BatchTask(b.key, v.scenario, v.family.name, grid, b.point.label, pol, lo, scs, b.seeds))
+        out.append(
+            BatchTask(b.key, v.scenario, v.family.name, grid, b.point.label, pol, lo, scs, b.seeds, job=draws_columns)
+        )
     return out
 
 
@@ -124,14 +167,7 @@ def run_sweep(
     ``progress``: None a bar on a terminal and lines elsewhere, True the bar, False nothing (on ``log``,
     default stderr). ``on_batch``: called after each batch's file is written (tests).
     """
-    if backend not in BACKENDS:
-        raise ValueError(f"backend: got {backend!r}, expected one of {BACKENDS}")
-    if address is not None and backend != "ray":
-        raise ValueError(f"address: got {address!r}, but the backend is {backend!r}: an address needs backend 'ray'")
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise ValueError(f"workers: got {workers!r}, expected an integer >= 1")
-    if workers is not None and backend != "ray":
-        raise ValueError(f"workers: got {workers!r}, but the backend is {backend!r}: workers need backend 'ray'")
+    check_backend(backend, address, workers)
     if resume and force:
         raise ValueError("force: given with resume, expected one of them (resume finishes a sweep, force restarts it)")
     pa, pq = import_pyarrow()
@@ -169,13 +205,8 @@ def run_sweep(
             on_batch(by_key[task.key])
 
     tasks = tasks_of(spec, pending)
-    if backend == "ray" and tasks:
-        from etc_marl.sweep.ray_backend import run_ray
-
-        run_ray(tasks, done, address=address, workers=workers)
-    else:
-        for t in tasks:
-            done(t, run_batch(t))
+    if tasks:
+        backend_runner(backend, address, workers)(tasks, done)
     table = merge(batches, path, pa, pq)
     atomic_write(out / "table.parquet", lambda f: pq.write_table(table, f))
     rows = summary_rows(table, list(grid_types))
