@@ -3,8 +3,10 @@
     etc-marl simulate --scenario PRESET|FILE [--estimator constant|accurate] [--dmax X] [--eta X] [--eta2 X]
                       [--T X] [--policy ctc|always|never|periodic:K] [--seed S] [--json] [--plot FILE.png|DIR]
     etc-marl reproduce [--out DIR] [--seeds N] [--quick] [--only NAME ...] [--fresh]
+                       [--backend local|ray] [--address ADDR] [--workers K]
     etc-marl compare [--scenario PRESET|FAMILY|FILE] [--policies analytic,periodic,static,dynamic,relative,random,
                      learned] [--seeds 20 | --draws 50] [--out DIR] [--json] [--policy-file FILE.npz ...]
+                     [--no-resume] [--backend local|ray] [--address ADDR] [--workers K]
     etc-marl train --scenario PRESET|FILE [--action-mode broadcast|eta] [--lambda X] [--timesteps N]
                    [--num-envs B] [--seed S] [--out DIR] [--resume | --force] [--p-scale C] [--warm-start FILE]
     etc-marl train --scenario FAMILY [--seed S] [--out DIR]      (the family recipe, as train-family with defaults)
@@ -56,6 +58,7 @@ interrupted run (Ctrl-C) exits with 130. Anything else is a bug and keeps its tr
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import inspect
 import json
@@ -232,7 +235,10 @@ def _build_parser() -> argparse.ArgumentParser:
         "ss_tracking_example ss_tracking_grid eta_extension dmax_extension sensitivity "
         "(default: all)",
     )
-    rep.add_argument("--fresh", action="store_true", help="delete the experiments' CSVs first (no resuming)")
+    rep.add_argument(
+        "--fresh", action="store_true", help="delete the experiments' CSVs and batch files first (no resuming)"
+    )
+    _backend_arguments(rep, "grid points")
 
     compare_defaults = inspect.signature(run_compare).parameters
     cmp_ = sub.add_parser(
@@ -284,8 +290,9 @@ def _build_parser() -> argparse.ArgumentParser:
         "--no-resume",
         dest="resume",
         action="store_false",
-        help="start afresh instead of reusing the points already in OUT/points.jsonl",
+        help="start afresh instead of reading back the points already in OUT/batches/",
     )
+    _backend_arguments(cmp_, "policy points")
     cmp_.add_argument(
         "--format",
         dest="fmt",
@@ -580,12 +587,48 @@ def simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _backend_arguments(p: argparse.ArgumentParser, what: str) -> None:
+    """--backend, --address, --workers: where the batches (of compare, reproduce) run (docs/SWEEPS.md)."""
+    p.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help=f"where the {what} run, one batch each: this process, or Ray tasks (the ray extra)",
+    )
+    p.add_argument(
+        "--address",
+        metavar="ADDR",
+        help="with --backend ray: a running Ray cluster (auto, HOST:6379, ray://HOST:10001; default: start a "
+        "local one for the run)",
+    )
+    p.add_argument("--workers", type=int, metavar="K", help="with --backend ray: Ray tasks at most at once")
+
+
+@contextlib.contextmanager
+def _runner(args: argparse.Namespace):
+    """The backend of ``--backend/--address/--workers`` (None: this process); on Ray one session for the run."""
+    from etc_marl.sweep.run import backend_runner
+
+    for flag in ("address", "workers"):
+        if getattr(args, flag) is not None and args.backend != "ray":
+            raise ValueError(f"--{flag}: got {getattr(args, flag)!r}, but the backend is local: add --backend ray")
+    runner = backend_runner(args.backend, args.address, args.workers)
+    if args.backend != "ray":
+        yield None
+        return
+    from etc_marl.sweep.ray_backend import ray_session
+
+    with ray_session(args.address, args.workers):
+        yield runner
+
+
 def reproduce(args: argparse.Namespace) -> int:
     from etc_marl.reproduce import run_reproduction
 
     _check_out("--out", args.out)
     out = args.out or inspect.signature(run_reproduction).parameters["out"].default
-    res = run_reproduction(out, args.seeds, quick=args.quick, only=args.only, fresh=args.fresh)
+    with _runner(args) as runner:
+        res = run_reproduction(out, args.seeds, quick=args.quick, only=args.only, fresh=args.fresh, runner=runner)
     print(
         f"{out}: {sum(r['points_run'] for r in res['results'].values())} points run in "
         f"{res['info']['total_wall_s']:.1f} s; comparison in {out}/paper_comparison.md"
@@ -655,7 +698,10 @@ def compare(args: argparse.Namespace) -> int:
                 "and pass it with --policy-file RUN/policy.npz"
             )
     out = args.out or f"results/compare-{path_component(sc.name)}"
-    summaries, dom = run_compare(sc, names, seeds, out, learned=learned, resume=args.resume, fmt=args.fmt, dpi=args.dpi)
+    with _runner(args) as runner:
+        summaries, dom = run_compare(
+            sc, names, seeds, out, learned=learned, resume=args.resume, fmt=args.fmt, dpi=args.dpi, runner=runner
+        )
     for line in report:  # after the run, so that a bad argument's error is all an invalid command prints
         print(f"{PROG}: {line}", file=sys.stderr)
     if args.json:
@@ -695,9 +741,10 @@ def _compare_family(args: argparse.Namespace, spec, names: list[str]) -> int:
             text = str(err) if str(f) in str(err) else f"{f}: {err}"
             raise ValueError(f"--policy-file: {text}") from None
     out = args.out or f"results/compare-{path_component(fam.name)}"
-    res = run_family_compare(
-        fam, names, num_draws, out, learned=learned, resume=args.resume, fmt=args.fmt, dpi=args.dpi
-    )
+    with _runner(args) as runner:
+        res = run_family_compare(
+            fam, names, num_draws, out, learned=learned, resume=args.resume, fmt=args.fmt, dpi=args.dpi, runner=runner
+        )
     if "learned" in names and shipped:
         print(
             f"{PROG}: learned: loaded the shipped {_names(files)} (trained on this family)"

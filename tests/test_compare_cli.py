@@ -37,13 +37,14 @@ def test_compare_json_schema_and_outputs(tmp_path, capsys):
         for lab in r["dominated_by"]:
             d = by_label[lab]
             assert all(d[k] <= r[k] for k in data["front_keys"])
-    for name in ("summary.json", "summary.csv", "records.csv", "front.png", "P_t.png", "raster.png", "points.jsonl"):
+    for name in ("summary.json", "summary.csv", "records.csv", "front.png", "P_t.png", "raster.png"):
         assert (out / name).exists(), name
-    # rerun: every point is read back from points.jsonl, same numbers
-    lines = (out / "points.jsonl").read_text().splitlines()
+    # one batch file per point; a rerun reads every point back from its file, same numbers
+    files = {p.name: p.read_bytes() for p in (out / "batches").glob("*.parquet")}
+    assert len(files) == len(data["records"])
     again = run_json(capsys, *argv)
     assert again["records"] == data["records"]
-    assert (out / "points.jsonl").read_text().splitlines() == lines
+    assert {p.name: p.read_bytes() for p in (out / "batches").glob("*.parquet")} == files
 
 
 def test_compare_tracking_has_eps0_key(tmp_path, capsys):
@@ -168,28 +169,38 @@ def test_learned_policies_with_one_file_name_are_told_apart(tmp_path, capsys):
     assert not fig.axes[0].get_legend() and not fig.axes[1].get_legend()  # one legend for both panels
 
 
-def test_damaged_resume_file_is_named_and_a_cut_last_line_is_repaired(tmp_path, capsys):
+def test_a_damaged_batch_file_is_named_a_killed_write_ignored_and_no_resume_starts_afresh(tmp_path, capsys):
     out = tmp_path / "cmp"
     argv = compare_args(_write_scenario(tmp_path, SHORT_DI), "periodic", out, "--json")
     first = run_json(capsys, *argv)
-    pts = out / "points.jsonl"
-    lines = pts.read_text().splitlines()
-    # a run killed while writing: the last line cut short
-    pts.write_text("\n".join(lines[:-1]) + "\n" + lines[-1][: len(lines[-1]) // 2])
+    files = sorted((out / "batches").glob("*.parquet"))
+    # a run killed while writing leaves a .tmp file (atomic_write renames only whole files): ignored, deleted;
+    # a point whose file is missing is run again, and the numbers are the same
+    (out / "batches" / "x.parquet.tmp").write_bytes(b"PAR1 cut")
+    files[0].unlink()
     again = run_json(capsys, *argv)
     assert again["records"] == first["records"]
-    assert pts.read_text().splitlines() == lines[:-1] + [lines[-1]]  # repaired, the point evaluated again
-    # a line damaged in the middle: an error naming the file and what to do
-    pts.write_text("\n".join([lines[0], lines[1][:10], *lines[2:]]) + "\n")
+    assert sorted((out / "batches").iterdir()) == files
+    # a damaged file: an error naming the file and what to do
+    files[1].write_bytes(b"not parquet")
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert err.startswith("etc-marl: error:") and str(pts) in err and "line 2" in err
-    assert "delete" in err and "--no-resume" in err
-    # without resuming, the file is started afresh
-    from etc_marl.analysis.compare import run_compare
+    last = err.splitlines()[-1]  # after the progress lines of the points read back before it
+    assert last.startswith("etc-marl: error:") and str(files[1]) in last and "delete it" in last
+    # without resuming, the files are started afresh
+    assert main([*argv, "--no-resume"]) == 0
+    assert json.loads(capsys.readouterr().out)["records"] == first["records"]
+    assert sorted((out / "batches").iterdir()) == files
 
-    run_compare(SHORT_DI, ["periodic"], 2, out, progress=False, resume=False)
-    assert len(pts.read_text().splitlines()) == len(lines)
+
+def test_a_local_run_refuses_ray_options(tmp_path, capsys):
+    for extra in (["--address", "auto"], ["--workers", "2"]):
+        assert main(compare_args("di-formation", "periodic", tmp_path, *extra)) == 2
+        err = capsys.readouterr().err
+        assert f"{extra[0]}: got" in err and "--backend ray" in err
+    assert main(["reproduce", "--out", str(tmp_path / "r"), "--address", "auto"]) == 2
+    assert "--address: got 'auto', but the backend is local" in capsys.readouterr().err
+    assert not (tmp_path / "batches").exists() and not (tmp_path / "r").exists()  # checked before any work
 
 
 def _png_size(path) -> tuple[int, int]:
@@ -224,7 +235,7 @@ def test_compare_figure_options_are_checked(tmp_path, kwargs, needle):
 
     with pytest.raises(ValueError, match=needle):
         run_compare(SHORT_DI, ["periodic"], 2, tmp_path, progress=False, **kwargs)
-    assert not (tmp_path / "points.jsonl").exists()  # checked before any work
+    assert not (tmp_path / "batches").exists()  # checked before any work
 
 
 def test_progress_and_summary_go_to_a_log(tmp_path):
@@ -237,7 +248,7 @@ def test_progress_and_summary_go_to_a_log(tmp_path):
     lines = log.getvalue().splitlines()
     assert "\r" not in log.getvalue()
     n = len([k for k in (1, 2, 3, 4, 5, 6, 8, 10, 12, 14, 16, 18, 20, 22, 25, 30, 35, 40) if k < 50])
-    assert lines[-1].startswith(f"compare {SHORT_DI.name}: done, {n} points ({n} evaluated, 0 from the resume file)")
+    assert lines[-1].startswith(f"compare {SHORT_DI.name}: done, {n} points ({n} evaluated, 0 from their batch files)")
     progress = [ln for ln in lines[:-1] if "points (" in ln]
     assert 5 <= len(progress) <= 11 and progress[-1].startswith(f"compare {SHORT_DI.name}: {n}/{n} points (100 %)")
 
@@ -298,7 +309,7 @@ def test_compare_over_a_family_json_and_files(tmp_path, capsys):
     for r in data["records"]:
         for key in ("r_com", "P_T_rel_always_lo", "P_tail_rel_always", "cheapest_baseline_no_worse"):
             assert key in r
-    for name in ("draws.csv", "points.jsonl", "summary.json", "summary.csv", "records.csv", "family_front.png"):
+    for name in ("draws.csv", "batches", "summary.json", "summary.csv", "records.csv", "family_front.png"):
         assert (out / name).exists(), name
     assert main([*argv, "--out", str(out)]) == 0
     text = capsys.readouterr().out

@@ -227,13 +227,13 @@ def test_outputs_are_written_as_it_goes_and_resumed(tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         run_family_compare(spec, ["analytic", "periodic"], 3, out, progress=False)
     assert (out / "draws.csv").read_text().splitlines()[1].startswith(f"0,{FAMILY_SEED},")
-    assert len((out / "points.jsonl").read_text().splitlines()) == 4
+    assert len(list((out / "batches").glob("*.parquet"))) == 4  # one file per point, as each finished
     monkeypatch.setattr(fc, "run_draws", real)
     import io
 
     log = io.StringIO()
     resumed = run_family_compare(spec, ["analytic", "periodic"], 3, out, log=log)
-    assert "4 from the resume file" in log.getvalue().splitlines()[-1]
+    assert "4 from their batch files" in log.getvalue().splitlines()[-1]
     fresh = run_family_compare(spec, ["analytic", "periodic"], 3, tmp_path / "fresh", progress=False)
     assert json.dumps(resumed.rows) == json.dumps(fresh.rows)  # NaN (the return) as NaN
     data = json.loads((out / "summary.json").read_text())
@@ -243,7 +243,7 @@ def test_outputs_are_written_as_it_goes_and_resumed(tmp_path, monkeypatch):
     # other draws are other points: nothing is read back
     log = io.StringIO()
     run_family_compare(spec, ["periodic"], 2, out, log=log)
-    assert "0 from the resume file" in log.getvalue().splitlines()[-1]
+    assert "0 from their batch files" in log.getvalue().splitlines()[-1]
 
 
 def test_what_scenario_names(tmp_path):

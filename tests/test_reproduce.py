@@ -72,7 +72,20 @@ def test_runner_rows_are_the_driver_records(tmp_path):
     before = (tmp_path / "tiny.csv").read_text()
     log = io.StringIO()
     assert run_experiment(exp, tmp_path, seeds=3, log=log)["points_run"] == 0
-    assert "2/2 points already" in log.getvalue() and (tmp_path / "tiny.csv").read_text() == before
+    assert "2/2 points read back" in log.getvalue() and (tmp_path / "tiny.csv").read_text() == before
+    # a run killed after its first point: the other point's batch file is missing; only it runs again, and the
+    # CSVs hold the same numbers (the wall time aside)
+    files = sorted((tmp_path / "batches").glob("*.parquet"))
+    assert len(files) == 2
+    files[1].unlink()
+    eps_before = (tmp_path / "tiny_episodes.csv").read_text()
+    assert run_experiment(exp, tmp_path, seeds=3, log=None)["points_run"] == 1
+    assert (tmp_path / "tiny_episodes.csv").read_text() == eps_before
+
+    def no_wall(text):
+        return [r for r in csv.DictReader(io.StringIO(text)) if r.pop("wall_s")]
+
+    assert no_wall((tmp_path / "tiny.csv").read_text()) == no_wall(before)
 
 
 def test_paper_comparison_reads_our_numbers_from_the_csvs(tmp_path):

@@ -194,10 +194,10 @@ def run_tasks(
     types: dict[str, str],
     *,
     runner: Runner | None = None,
-    step: Callable[[BatchTask, bool], None] | None = None,
+    step: Callable[[BatchTask, dict[str, list], bool], None] | None = None,
 ) -> list[dict[str, list]]:
     """Every task's columns, in task order: read back from ``store`` when its file exists, else run by
-    ``runner`` (default :func:`run_local`) and stored as it finishes; ``step(task, cached)`` after each."""
+    ``runner`` (default :func:`run_local`) and stored as it finishes; ``step(task, columns, cached)`` after each."""
     out: dict[str, dict[str, list]] = {}
     pending = []
     for t in tasks:
@@ -207,12 +207,12 @@ def run_tasks(
         else:
             out[t.key] = cols
             if step is not None:
-                step(t, True)
+                step(t, cols, True)
 
     def done(task: BatchTask, cols: dict) -> None:
         out[task.key] = store.put(task.key, cols, types)
         if step is not None:
-            step(task, False)
+            step(task, out[task.key], False)
 
     if pending:
         (runner or run_local)(pending, done)

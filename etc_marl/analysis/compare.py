@@ -213,7 +213,7 @@ def run_points(
     columns turned into its Summary by ``summary_of(columns, policy)`` and tagged; one step of ``bar`` each."""
     pols = [make() for _, make, _ in points]
     tasks = [task_of(label, pol) for (label, _, _), pol in zip(points, pols, strict=True)]
-    cols = run_tasks(tasks, store, types, runner=runner, step=lambda t, cached: bar.step(t.label, cached=cached))
+    cols = run_tasks(tasks, store, types, runner=runner, step=lambda t, _, cached: bar.step(t.label, cached=cached))
     out = []
     for c, pol, (_, _, tag) in zip(cols, pols, points, strict=True):
         s = summary_of(c, pol)

@@ -43,13 +43,18 @@ def worker_import_error(err: BaseException) -> WorkerImportError | None:
 
     module = found.group(1)
     if module.split(".")[0] == "etc_marl":
-        what = f"cannot import etc_marl ({module!r})"
+        what = (
+            f"cannot import etc_marl ({module!r}): install the package, the driver's version, in the Python "
+            f"environment of every node of the cluster — pip install 'etc_marl[ray]=={__version__}' (or pip "
+            "install -e PATH of this checkout) —"
+        )
     else:
-        what = f"cannot import {module!r}, which etc_marl needs"
+        what = (
+            f"cannot import {module!r}, which the batches need: install it (or the etc_marl extra that brings it) "
+            "in the Python environment of every node of the cluster"
+        )
     return WorkerImportError(
-        f"the Ray workers {what}: install the package, the driver's version, in the Python environment of every "
-        f"node of the cluster — pip install 'etc_marl[ray]=={__version__}' (or pip install -e PATH of this "
-        "checkout) — and restart the cluster (ray stop; ray start ...), or run with backend 'local'"
+        f"the Ray workers {what} and restart the cluster (ray stop; ray start ...), or run with backend 'local'"
     )
 
 
