@@ -203,6 +203,16 @@ def test_a_local_run_refuses_ray_options(tmp_path, capsys):
     assert not (tmp_path / "batches").exists() and not (tmp_path / "r").exists()  # checked before any work
 
 
+def test_the_ray_backend_without_ray_says_which_extra(tmp_path, capsys, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray now raises ImportError
+    assert main(compare_args("di-formation", "periodic", tmp_path, "--backend", "ray")) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("etc-marl: error: the ray backend needs the ray extra") and "etc_marl[ray]" in err
+    assert not list(tmp_path.glob("batches/*.parquet"))  # refused before any point ran
+
+
 def _png_size(path) -> tuple[int, int]:
     import struct
 

@@ -1,8 +1,7 @@
 """The project's main job: every triggering policy, each over its knob, on held-out seeds.
 
 ``etc-marl compare [--scenario PRESET|FILE] [--policies analytic,periodic,static,dynamic,relative,random,learned]
-[--seeds 20]
-[--out DIR] [--json]`` prints a table (policy, knob, n, R_com, P(q,T), P_tail, ‖ε₀‖, dominated-by, and a
+[--seeds 20] [--out DIR] [--json] [--no-resume] [--backend local|ray] [--address ADDR]`` prints a table (policy, knob, n, R_com, P(q,T), P_tail, ‖ε₀‖, dominated-by, and a
 footer that explains the columns) and writes to DIR the summaries (``summary.json``, ``summary.csv``), the
 per-episode records (``records.csv``) and the figures (``front``, ``P_t``, ``raster`` as png, pdf or svg,
 :mod:`etc_marl.analysis.plots`). Means are over the episodes that did not diverge, their count ``n_ok``
@@ -161,7 +160,7 @@ def learned_tags(policies: Sequence[Policy]) -> list[str]:
 
 
 def learned_label(pol: Policy, tag: str) -> str:
-    """A learned point's label in the resume file: λ, tag and the weights' hash, so that two policies with the
+    """A learned point's label in its batch key: λ, tag and the weights' hash, so that two policies with the
     same λ and file name are different points."""
     path = getattr(pol, "path", None)
     digest = hashlib.sha1(Path(path).read_bytes()).hexdigest()[:12] if path is not None else repr(pol)
