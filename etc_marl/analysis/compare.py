@@ -1,11 +1,11 @@
 """The project's main job: every triggering policy, each over its knob, on held-out seeds.
 
 ``etc-marl compare [--scenario PRESET|FILE] [--policies analytic,periodic,static,dynamic,relative,random,learned]
-[--seeds 20] [--out DIR] [--json] [--no-resume] [--backend local|ray] [--address ADDR]`` prints a table (policy, knob, n, R_com, P(q,T), P_tail, ‖ε₀‖, dominated-by, and a
-footer that explains the columns) and writes to DIR the summaries (``summary.json``, ``summary.csv``), the
-per-episode records (``records.csv``) and the figures (``front``, ``P_t``, ``raster`` as png, pdf or svg,
-:mod:`etc_marl.analysis.plots`). Means are over the episodes that did not diverge, their count ``n_ok``
-beside them (:mod:`etc_marl.analysis.evaluation`).
+[--seeds 20] [--out DIR] [--json] [--no-resume] [--backend local|ray] [--address ADDR]`` prints a table (policy,
+knob, n, R_com, P(q,T), P_tail, ‖ε₀‖, dominated-by, and a footer that explains the columns) and writes to DIR
+the summaries (``summary.json``, ``summary.csv``), the per-episode records (``records.csv``) and the figures
+(``front``, ``P_t``, ``raster`` as png, pdf or svg, :mod:`etc_marl.analysis.plots`). Means are over the
+episodes that did not diverge, their count ``n_ok`` beside them (:mod:`etc_marl.analysis.evaluation`).
 
 Each point is one batch (:mod:`etc_marl.analysis.batches`, D55): its episodes run on a backend — this process,
 or Ray tasks (``--backend ray``, :func:`etc_marl.sweep.backend_runner`) — and its rows are written to
