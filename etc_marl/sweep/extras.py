@@ -8,7 +8,7 @@ __all__ = ["MissingSweepExtraError", "import_pyarrow", "import_ray"]
 
 
 class MissingSweepExtraError(MissingExtraError):
-    """A sweep was asked for without pyarrow (or, for the Ray backend, ray) installed."""
+    """A sweep was asked for without pyarrow (a dependency) or, for the Ray backend, ray (the extra) installed."""
 
 
 def import_pyarrow():
@@ -18,8 +18,8 @@ def import_pyarrow():
         import pyarrow.parquet as pq
     except ImportError as err:
         raise MissingSweepExtraError(
-            "etc-marl sweep writes Parquet and needs pyarrow: pip install pyarrow (or the ray extra: "
-            "pip install 'etc_marl[ray]')"
+            "etc-marl sweep writes Parquet and needs pyarrow: pip install pyarrow (one of etc_marl's dependencies, "
+            "missing from this environment)"
         ) from err
     return pa, pq
 
