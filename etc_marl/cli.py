@@ -89,11 +89,14 @@ class _Parser(argparse.ArgumentParser):
 
 
 class _Formatter(argparse.RawDescriptionHelpFormatter):
-    """Shows each option's default, unless it takes no value or its help already says what it is."""
+    """Shows each option's default, unless it takes no value, has none (a subcommand of the list: its default
+    is None), or its help already says what it is."""
 
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""
         if action.nargs == 0 or action.required or action.default is argparse.SUPPRESS or "default" in text:
+            return text
+        if action.default is None and not action.option_strings:
             return text
         return f"{text} (default: %(default)s)"
 

@@ -323,7 +323,16 @@ def test_train_front_cli_and_function_train_the_same_runs(monkeypatch, tmp_path,
 
 
 # -- --help ----------------------------------------------------------------------------------------------------
-COMMANDS = ("compare", "train", "train-front", "search-schedule", "simulate", "reproduce")
+COMMANDS = ("compare", "train", "train-family", "train-front", "search-schedule", "simulate", "reproduce", "sweep")
+
+
+def test_the_command_list_shows_no_default():
+    """The subcommands' list is one positional whose default is None: "(default: None)" after every command
+    told the reader nothing (it did, before the formatter skipped defaults that do not exist)."""
+    from etc_marl.cli import _build_parser
+
+    text = _build_parser().format_help()
+    assert "train-family" in text and "default: None" not in text
 
 
 @pytest.mark.parametrize("command", COMMANDS)
