@@ -72,7 +72,7 @@ def test_runner_rows_are_the_driver_records(tmp_path):
     before = (tmp_path / "tiny.csv").read_text()
     log = io.StringIO()
     assert run_experiment(exp, tmp_path, seeds=3, log=log)["points_run"] == 0
-    assert "2/2 points read back" in log.getvalue() and (tmp_path / "tiny.csv").read_text() == before
+    assert "2/2 points already run, read back" in log.getvalue() and (tmp_path / "tiny.csv").read_text() == before
     # a run killed after its first point: the other point's batch file is missing; only it runs again, and the
     # CSVs hold the same numbers (the wall time aside)
     files = sorted((tmp_path / "batches").glob("*.parquet"))

@@ -165,6 +165,7 @@ def run_experiment(
             BatchTask(key, exp.name, sc.name, {}, label, "ctc", 0, [sc] * seeds, seed_list, job=episodes_columns)
         )
     index = {t.key: i for i, t in enumerate(tasks)}
+    todo = sum(not store.path(t.key).exists() for t in tasks)
     rows_of: dict[str, dict[str, Any]] = {}
     ran = []
 
@@ -198,7 +199,7 @@ def run_experiment(
             extra = f" eps0={row['eps0_T_mean']:.3g}" if task.scenarios[0].reference is not None else ""
             div = f" diverged={row['diverged_frac']:.0%}" if row["diverged_frac"] > 0 else ""
             print(
-                f"[{exp.name} {len(ran)}] {task.label}: R_com={row['r_com_mean']:.2f}"
+                f"[{exp.name} {len(ran)}/{todo}] {task.label}: R_com={row['r_com_mean']:.2f}"
                 f"±{row['r_com_std']:.2f}% P_T={row['P_T_mean']:.3g}{extra}{div} ({row['wall_s']:.1f} s)",
                 file=log,
                 flush=True,
@@ -206,7 +207,12 @@ def run_experiment(
 
     results = run_tasks(tasks, store, EPISODE_TYPES, runner=runner, step=step)
     if log is not None and len(ran) < len(points):
-        print(f"[{exp.name}] {len(points) - len(ran)}/{len(points)} points read back from their batch files", file=log)
+        print(
+            f"[{exp.name}] {len(points) - len(ran)}/{len(points)} points already run, read back from their batch "
+            f"files in {store.dir}",
+            file=log,
+            flush=True,
+        )
     ep_rows = [
         {"experiment": exp.name, **point, **{k: cols[k][b] for k in ("seed", *METRICS, "diverged")}}
         for point, cols in zip(points, results, strict=True)
