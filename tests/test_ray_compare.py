@@ -4,6 +4,7 @@ installed (CI's second environment, .ci/run)."""
 
 import io
 import json
+import os
 import subprocess
 import sys
 import textwrap
@@ -86,17 +87,37 @@ def test_a_reproduction_on_ray_writes_the_local_csvs(tmp_path, cluster):
     assert (tmp_path / "ray" / eps).read_text() == (tmp_path / "local" / eps).read_text()
 
 
+#: a worker's sitecustomize that hides etc_marl as a Python without the package would: "No module named 'etc_marl'"
+HIDE = """
+import sys
+
+
+class _Hide:
+    def find_spec(self, name, path=None, target=None):
+        if name == "etc_marl" or name.startswith("etc_marl."):
+            raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+        return None
+
+
+sys.meta_path.insert(0, _Hide())
+"""
+
+
 def test_a_cluster_without_the_package_is_told_what_to_install(tmp_path):
-    """A worker whose Python cannot import etc_marl (here: PYTHONPATH pointed elsewhere, the driver's folder not
-    the package's): a WorkerImportError naming the package and the pip command, no worker traceback."""
+    """A worker whose Python cannot import etc_marl (here hidden by a sitecustomize on the workers' PYTHONPATH,
+    whether or not the package is installed): a WorkerImportError naming the package and the pip command, not
+    the worker's traceback."""
+    hide = tmp_path / "hide"
+    hide.mkdir()
+    (hide / "sitecustomize.py").write_text(HIDE)
     script = textwrap.dedent(
-        """
+        f"""
         import ray, sys
         from etc_marl.analysis.family_compare import run_family_compare
         from etc_marl.sweep import backend_runner
         from etc_marl.sweep import ray_backend
 
-        ray_backend.WORKER_ENV["PYTHONPATH"] = "/nonexistent"
+        ray_backend.WORKER_ENV["PYTHONPATH"] = {str(hide)!r}
         ray.init(num_cpus=1, include_dashboard=False, logging_level="ERROR")
 
         def probe():
@@ -107,7 +128,7 @@ def test_a_cluster_without_the_package_is_told_what_to_install(tmp_path):
             return True
 
         if ray.get(ray.remote(probe).options(**ray_backend.worker_options()).remote()):
-            print("SKIP: etc_marl is installed in this environment's site-packages")
+            print("SKIP: the workers import etc_marl although it is hidden")
             sys.exit(0)
         try:
             run_family_compare("di-formation", ["periodic"], 1, progress=False, runner=backend_runner("ray"))
@@ -115,9 +136,8 @@ def test_a_cluster_without_the_package_is_told_what_to_install(tmp_path):
             print("ERROR:", err)
         """
     )
-    import os
-
-    env = {**os.environ, "PYTHONPATH": os.path.dirname(os.path.dirname(os.path.abspath(__file__)))}
+    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (repo, os.environ.get("PYTHONPATH")) if p)}
     done = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, env=env, capture_output=True, text=True)
     if done.stdout.startswith("SKIP"):
         pytest.skip(done.stdout.strip())
