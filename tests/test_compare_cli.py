@@ -213,6 +213,27 @@ def test_the_ray_backend_without_ray_says_which_extra(tmp_path, capsys, monkeypa
     assert not list(tmp_path.glob("batches/*.parquet"))  # refused before any point ran
 
 
+def test_a_ray_address_where_nothing_answers_is_refused_at_once():
+    import socket
+
+    from etc_marl.sweep.ray_backend import check_address
+
+    with socket.socket() as free:  # a port nothing listens on once closed
+        free.bind(("127.0.0.1", 0))
+        port = free.getsockname()[1]
+    for bad in (f"127.0.0.1:{port}", f"ray://127.0.0.1:{port}"):
+        with pytest.raises(ValueError, match=rf"address: got '{bad}', where no Ray cluster answers"):
+            check_address(bad)
+    for malformed in ("headnode", "host:port", ":6379"):
+        with pytest.raises(ValueError, match=r"expected auto, HOST:PORT"):
+            check_address(malformed)
+    with socket.socket() as listening:  # something answers: accepted (ray.init then talks to it)
+        listening.bind(("127.0.0.1", 0))
+        listening.listen()
+        check_address(f"127.0.0.1:{listening.getsockname()[1]}")
+    check_address("auto")
+
+
 def _png_size(path) -> tuple[int, int]:
     import struct
 

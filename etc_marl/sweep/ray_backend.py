@@ -20,13 +20,46 @@ import contextlib
 import copy
 import dataclasses
 import re
+import socket
 from collections.abc import Callable, Iterator
 
 from etc_marl.core.simulator import system_key
 from etc_marl.sweep.batch import BatchTask, run_batch
 from etc_marl.sweep.extras import MissingSweepExtraError, import_ray
 
-__all__ = ["WORKER_ENV", "WorkerImportError", "ray_session", "run_ray", "warm_cache", "worker_options"]
+__all__ = [
+    "WORKER_ENV",
+    "WorkerImportError",
+    "check_address",
+    "ray_session",
+    "run_ray",
+    "warm_cache",
+    "worker_options",
+]
+
+#: seconds a cluster's address has to answer a TCP connection (ray.init itself retries for minutes)
+CONNECT_TIMEOUT = 5.0
+
+
+def check_address(address: str) -> None:
+    """A ValueError naming ``address`` when it is no Ray address ("auto", "HOST:PORT", "ray://HOST:PORT") or
+    nothing answers at it: ray.init would otherwise retry the connection for minutes before failing."""
+    if address == "auto":
+        return
+    hostport = address.removeprefix("ray://")
+    host, sep, port = hostport.rpartition(":")
+    if not sep or not host or not port.isdigit():
+        raise ValueError(
+            f"address: got {address!r}, expected auto, HOST:PORT (the head's GCS, 6379 by default) or "
+            "ray://HOST:PORT (Ray Client, 10001)"
+        )
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT).close()
+    except OSError as err:
+        raise ValueError(
+            f"address: got {address!r}, where no Ray cluster answers ({err.strerror or err}); expected a running "
+            "cluster's address (`ray start --head` prints it), or no address to start a local cluster"
+        ) from None
 
 
 class WorkerImportError(MissingSweepExtraError):
@@ -70,7 +103,11 @@ def ray_session(address: str | None = None, workers: int | None = None) -> Itera
         if address is None:
             ray.init(num_cpus=workers, **kwargs)
         else:
-            ray.init(address=address, **kwargs)
+            check_address(address)
+            try:
+                ray.init(address=address, **kwargs)
+            except ConnectionError as err:  # "auto" and no cluster running, or one that went away
+                raise ValueError(f"address: got {address!r}, where no Ray cluster answers ({err})") from None
     try:
         yield
     finally:
