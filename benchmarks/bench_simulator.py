@@ -2,7 +2,8 @@
 
 DI and SS, both estimators, Theorem 1's trigger evaluated every slot (``sim.trigger()`` feeds each step),
 default substeps (4 RK4 steps per slot). One "slot" is one Δt of one episode; an agent-slot is one agent
-over one slot. Run: ``python benchmarks/bench_simulator.py [--quick] [--json] [--only {presets,family}]``.
+over one slot. Run: ``python benchmarks/bench_simulator.py [--quick] [--json] [--only {presets,b1,family,channel}]``
+(``b1``: B = 1 only, beside the compiled slot function's own time per call).
 
 Mixed missions (D32): B = 4096 episodes of 4096 different draws of ``di-formation-family`` with N fixed to 6
 (graphs with 1–3 random chords, T ∈ {2, 4, 6} s, D_max ∈ [2, 10], starts in [−6, 6]²) in one batch, against
@@ -63,6 +64,30 @@ def measure(scenario, B: int | None, min_seconds: float, per_edge: bool | None =
         "seconds": elapsed,
         "parallel": sim.parallel,
     }
+
+
+def kernel_alone_us(scenario, calls: int = 20_000) -> float:
+    """µs per call of the compiled slot function alone at B = 1 (no dispatcher, no Python around it): the slot of
+    one running episode, its clock and perturbation cursor put back before each call (the best of five runs)."""
+    sim = BatchSimulator(scenario, 1)
+    sim.reset(seed=0)
+    for _ in range(3):
+        sim.step(sim.trigger())
+    if sim._bound is None:
+        raise RuntimeError("the slot function was not bound (a threaded kernel?)")
+    kernel, tail = sim._bound[2], sim._bound[3]
+    episodes, bc, active = sim._k_episodes, sim.trigger(), np.ones(1, dtype=np.bool_)
+    slots, pos = sim.slots, sim._d_pos
+    slot, cursor = int(slots[0]), int(pos[0])
+    best = float("inf")
+    for _ in range(5):
+        start = time.perf_counter()
+        for _ in range(calls):
+            slots[0] = slot
+            pos[0] = cursor
+            kernel(episodes, bc, active, *tail)
+        best = min(best, (time.perf_counter() - start) / calls)
+    return 1e6 * best
 
 
 def team_family(name: str, N: int) -> Family:
@@ -186,7 +211,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter runs")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
-    ap.add_argument("--only", choices=("presets", "family", "channel"), help="run one of the parts")
+    ap.add_argument(
+        "--only",
+        choices=("presets", "b1", "family", "channel"),
+        help="run one of the parts (b1: the presets at B = 1 only, with the compiled slot function's own time)",
+    )
     ap.add_argument(
         "--families",
         default=",".join(FAMILY_PRESETS),
@@ -195,17 +224,22 @@ def main() -> None:
     args = ap.parse_args()
     min_s = 0.5 if args.quick else 3.0
     rows = []
-    for name in ("di-formation", "ss-formation") if args.only in (None, "presets") else ():
+    for name in ("di-formation", "ss-formation") if args.only in (None, "presets", "b1") else ():
         for est in ("accurate", "constant"):
             sc = preset(name).replace(estimator=est)
-            for B in (1, 1024, 4096):
+            for B in (1,) if args.only == "b1" else (1, 1024, 4096):
                 r = measure(sc, B, min_s)
                 r.update(model=sc.model, estimator=est)
+                extra = ""
+                if B == 1:  # the slot's own arithmetic against the whole slot (issue 16's goal: 60 000 slots/s)
+                    r["kernel_us"] = kernel_alone_us(sc)
+                    r["slot_us"] = 1e6 / r["episode_slots_per_s"]
+                    extra = f"   slot {r['slot_us']:.2f} µs, of which the compiled slot {r['kernel_us']:.2f} µs"
                 rows.append(r)
                 if not args.json:
                     print(
                         f"{sc.model} {est:9s} B={B:5d}  episode-slots/s {r['episode_slots_per_s']:>12,.0f}   "
-                        f"agent-slots/s {r['agent_slots_per_s']:>12,.0f}",
+                        f"agent-slots/s {r['agent_slots_per_s']:>12,.0f}{extra}",
                         flush=True,
                     )
     if args.only in (None, "channel"):

@@ -79,7 +79,7 @@ from etc_marl.baselines import Always, Never, Periodic, RandomRate, RelativeThre
 from etc_marl.baselines.base import Policy
 from etc_marl.baselines.teacher import LookaheadTeacher, bind_privileged
 from etc_marl.core.metrics import p_tail, r_com, r_com_excl_t0
-from etc_marl.core.observation import local_observations
+from etc_marl.core.observation import Observer
 from etc_marl.core.simulator import BatchSimulator, system_key
 from etc_marl.envs.spaces import clip_observations
 from etc_marl.scenario import PRESETS, Scenario, ScenarioError, resolve_scenario
@@ -270,25 +270,29 @@ def run_draws(
 
 
 def _run_batch(policy: Policy, scenarios: list[Scenario], seeds: list[int]) -> list[EpisodeRecord]:
-    """Episodes b = 0 … B − 1 of ``scenarios[b]`` on ``seeds[b]`` in one simulator, each to its own T."""
+    """Episodes b = 0 … B − 1 of ``scenarios[b]`` on ``seeds[b]`` in one simulator, each to its own T.
+
+    The loop body is what a family comparison repeats most (≈ 400 000 times for 20 draws): per slot it makes
+    the observations, asks the policy and steps, and keeps only P(q,t) of every episode ([S_max, B], of which
+    each episode's record reads its own first S_b rows). ‖ε₀(T)‖ and the messages are read off the simulator
+    at the end: an episode past its T is not stepped, so its ε₀ and message count stay those of its last slot
+    (the simulator counts the t = 0 broadcast and every later message, and none of a diverged episode)."""
     norm = getattr(policy, "normalization", "symlog")
     sim = BatchSimulator(scenarios, parallel=PARALLEL)
     B, N = sim.B, sim.N
     S = np.array(sim.episode_num_slots)  # [B]
-    P = np.full((int(S.max()), B), math.nan)  # [S_max, B] P(q,t) at the slot ends, NaN past an episode's T
-    eps0 = np.full_like(P, math.nan)
-    messages = np.zeros(B, dtype=np.int64)
+    P = np.empty((int(S.max()), B))  # [S_max, B] P(q,t) at the slot ends (rows past an episode's T: not read)
     bind_privileged(policy, sim)
     policy.reset(B, scenarios[0], seeds[0])
     sim.reset(seeds)
-    for k in range(P.shape[0]):
-        if k > 0:  # slot 0 belongs to reset (D8)
-            act = np.asarray(policy(clip_observations(local_observations(sim, norm), norm))).reshape(B, N)
-            sim.step(sim.trigger(eta=act.astype(np.float64)) if policy.action_mode == "eta" else act.astype(bool))
-        live = k < S
-        P[k, live] = sim.P[live]
-        eps0[k, live] = sim.eps0[live]
-        messages[live] += sim.delivered[live].sum(axis=1)
+    P[0] = sim.P  # slot 0 belongs to reset (D8)
+    eta = policy.action_mode == "eta"
+    observe = Observer(sim, norm)  # local_observations(sim, norm), its arguments gathered once
+    for k in range(1, P.shape[0]):
+        act = np.asarray(policy(clip_observations(observe(), norm))).reshape(B, N)
+        sim.step(sim.trigger(eta=act.astype(np.float64)) if eta else act.astype(bool))
+        P[k] = sim.P
+    messages = sim.messages.sum(axis=1)  # [B]
     return [
         EpisodeRecord(
             seed=seeds[b],
@@ -297,7 +301,7 @@ def _run_batch(policy: Policy, scenarios: list[Scenario], seeds: list[int]) -> l
             r_com_excl_t0=float(r_com_excl_t0(messages[b], N, int(S[b]))),
             P_T=float(P[S[b] - 1, b]),
             P_tail=float(p_tail(P[: S[b], b])),
-            eps0_T=float(eps0[S[b] - 1, b]),
+            eps0_T=float(sim.eps0[b]),
             episode_return=math.nan,
             diverged=bool(sim.diverged[b]),
         )

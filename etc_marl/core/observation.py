@@ -186,6 +186,56 @@ def local_observations(sim, normalization: str = "symlog", out: np.ndarray | Non
     return out
 
 
+class Observer:
+    """:func:`local_observations` of one BatchSimulator, called every slot: ``observe()`` → [B, N, D] float32, the
+    same values (a fresh array each call, or ``out``).
+
+    What does not change between slots is gathered once: the simulator's arrays (it updates them in place and
+    never rebinds them), its batch-wide layout (``ack``, n, p; whether there is a reference, D32) and, without a
+    reference, q standing for q_i* and the zero q̇_i*. The serial fill is then called through its compiled function
+    for these argument types, found at the first call: numba's dispatcher re-derives the types of the twelve
+    arguments at every call, which on a small batch costs as much as the fill. An ``out`` that could type
+    differently (not C-contiguous, aligned and writable), a reference (its targets are new arrays each slot) or a
+    batch large enough for the threaded fill go through the dispatcher.
+    """
+
+    def __init__(self, sim, normalization: str = "symlog"):
+        self.sim = sim
+        self.ack = bool(getattr(sim, "ack", False))
+        self.shape = (sim.B, sim.N, obs_dim(self.ack))
+        self.symlog = check_normalization(normalization) == "symlog"
+        self.tracking = sim.scenarios[0].reference is not None  # shared by a batch's episodes (D32, D36)
+        self._head = (sim.X, sim.gbar, sim.sbar, sim.sides, sim.slots, sim.last_broadcast)
+        # without a reference ε_i is reported as 0: q itself stands for q_i* (a view of X, as X never moves)
+        self._free = None if self.tracking else (sim.q, np.zeros((sim.B, sim.n)))
+        self._entry = None  # the compiled serial fill of the no-reference arguments (bound at the first call)
+
+    def __call__(self, out: np.ndarray | None = None) -> np.ndarray:
+        sim = self.sim
+        if out is None:
+            out = np.empty(self.shape, dtype=np.float32)
+        if self.tracking:
+            qs, qsd_full = sim.reference()
+            targets = (qs, qsd_full[:, 0])
+        else:
+            targets = self._free
+        tail = (*targets, sim.n, sim.p, self.symlog, out)
+        if threads.use_threaded(sim.B):
+            threads.run_threaded(_fill_parallel, *self._head, *tail)
+        elif self._entry is not None and out.flags.carray:
+            self._entry(*self._head, *tail)
+        else:
+            args = (*self._head, *tail)
+            _fill(*args)
+            if not self.tracking and out.flags.carray:
+                compiled = _fill.overloads.get(tuple(_fill.typeof_pyval(a) for a in args))
+                self._entry = None if compiled is None else compiled.entry_point
+        if self.ack:  # what each sender has learnt of its last message (D40), in [0, 1]
+            acked = sim.acked
+            out[:, :, _ACKED] = np.log1p(acked) if self.symlog else acked
+        return out
+
+
 def trigger_from_observation(
     obs: np.ndarray, eta_shift: np.ndarray | float = 0.0, normalization: str = "symlog"
 ) -> np.ndarray:

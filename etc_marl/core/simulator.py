@@ -96,6 +96,7 @@ SHARED_FIELDS = ("model", "N", "dt", "substeps", "estimator", "gains", "trigger"
 #: and the levels are each episode's (D36).
 SHARED_PERTURBATION = ("frame",)
 _UNKNOWN = object()  # BatchSimulator._uniform before the episodes' scenarios were compared
+_BOOL = np.dtype(np.bool_)
 
 
 @dataclass
@@ -304,6 +305,12 @@ class BatchSimulator:
         self._arange = np.arange(B)
         self._started = np.zeros(B, dtype=np.bool_)
         self._all_started = False
+        # slots every episode can still take before one of them may need a refill of its perturbations (_advance)
+        self._refill_in = 0
+        self._running = np.zeros(B, dtype=np.bool_)  # step's mask of the episodes it steps (filled each call)
+        self._shape = (B, N)
+        # the compiled slot function of the kernel's arguments, found once (_bind): (kernel, perturbations, entry)
+        self._bound: tuple | None = None
         self._ctc = np.zeros((B, N), dtype=np.bool_)
         self.delivered = np.zeros((B, N), dtype=np.bool_)  # the messages actually sent in the last slot
         self._zero_dbuf = np.zeros((B, 1, N, n))
@@ -393,6 +400,7 @@ class BatchSimulator:
         if graphs is not self.graphs:  # widened: the kernel's tuple must hold the new arrays
             self.graphs = graphs
             self._k_graphs = tuple(graphs)
+            self._bound = None
         for j, b in enumerate(idx.tolist()):
             self._scenarios[b] = missions[j]
         self._uniform = _UNKNOWN  # found out when asked (_one): an autoreset need not compare B scenarios
@@ -483,6 +491,7 @@ class BatchSimulator:
         self._k_law = tuple(ch.ChannelLaw(self._ch_kind, self._ch_loss, self._ch_delay, self._ch_cdf))
         self._k_chstate = tuple(getattr(self, "_ch_" + name) for name in ch.ChannelState._fields)
         self._k_scratch = tuple(self._scratch)
+        self._bound = None  # the kernel's argument tuples were rebuilt (and the kernel may have changed)
 
     @property
     def edge_estimates(self) -> np.ndarray:
@@ -655,7 +664,7 @@ class BatchSimulator:
     @property
     def done(self) -> bool:
         """Every episode has reached its T."""
-        return bool(np.all(self.slots >= self._num_slots))
+        return not np.count_nonzero(np.less(self.slots, self._num_slots, out=self._running))
 
     def estimation_errors(self) -> tuple[np.ndarray, np.ndarray]:
         """(e_i^i, ė_i^i) = (q̂_i − q_i, q̂̇_i − q̇_i), each [B, N, n]."""
@@ -739,6 +748,7 @@ class BatchSimulator:
         self.slots[idx] = 0
         self._d_pos[idx] = _CHUNK
         self._d_start[idx] = 0
+        self._refill_in = 0  # the reset episodes refill at their first slot
         if self._per_edge:  # empty queues (slot 0 delivers every message and fills the per-edge estimates)
             self._ch_bad[idx] = False
             self._ch_pending[idx] = ch.NONE
@@ -815,20 +825,21 @@ class BatchSimulator:
         """
         if not self._all_started:
             raise RuntimeError("call reset() before step()")
-        running = self.slots < self._num_slots
+        # the checks are the few cheapest numpy calls: at B = 1 this method's Python is half of a slot
+        running = np.less(self.slots, self._num_slots)
         if active is not None:
             act = np.asarray(active)
             if act.shape != (self.B,) or act.dtype != np.bool_:
                 raise ValueError(f"active: got shape {act.shape} and dtype {act.dtype}, expected [{self.B}] booleans")
-            if not act.any():
+            if not np.count_nonzero(act):
                 raise ValueError("active: got no active episode, expected at least one episode to step")
-            running = running & act
-        if not running.any():
+            running &= act
+        if not np.count_nonzero(running):
             raise RuntimeError("the episodes to step are over (each reached its T): reset() them")
-        bc = np.asarray(broadcast)
-        if bc.shape != (self.B, self.N):
+        bc = broadcast if type(broadcast) is np.ndarray else np.asarray(broadcast)
+        if bc.shape != self._shape:
             raise ValueError(f"broadcast: got shape {bc.shape}, expected [{self.B}, {self.N}] booleans")
-        if bc.dtype != np.bool_:
+        if bc.dtype is not _BOOL and bc.dtype != np.bool_:
             if not np.all((bc == 0) | (bc == 1)):
                 raise ValueError(f"broadcast: got values {np.unique(bc)[:5]}, expected 0/1 or booleans")
             bc = bc.astype(np.bool_)
@@ -836,17 +847,36 @@ class BatchSimulator:
 
     def _advance(self, bc: np.ndarray, active: np.ndarray) -> StepResult:
         if self._perturbed:
-            if (self._d_pos[active] >= _CHUNK).any():
-                self._refill_perturbations(active)
+            if self._refill_in <= 0:
+                if (self._d_pos[active] >= _CHUNK).any():
+                    self._refill_perturbations(active)
+                # each slot moves an episode's cursor by one at most: none needs a refill before this many slots
+                self._refill_in = _CHUNK - int(self._d_pos.max())
+            self._refill_in -= 1
             perturbations = self._k_drawn
         else:
             perturbations = self._k_unperturbed
         if self._per_edge:
             self._route(bc, active)
-        self._kernel(
-            self._k_episodes,
-            bc,
-            active,
+        bound = self._bound
+        if bound is not None and bound[0] is self._kernel and bound[1] is perturbations and bc.flags.carray:
+            bound[2](self._k_episodes, bc, active, *bound[3])
+        else:
+            self._bind(bc, active, perturbations)
+        slots = self.slots
+        # t from the clock of the latest episode; messages [B] sent per episode (a fresh array: the caller's)
+        last = slots[0] if self.B == 1 else np.maximum.reduce(slots)
+        return StepResult(float(last * self.dt), self.P, self.eps0, np.add.reduce(self.delivered, 1), self.diverged)
+
+    def _bind(self, bc: np.ndarray, active: np.ndarray, perturbations: tuple) -> None:
+        """Run the slot through numba's dispatcher (which compiles on first use) and keep the compiled function
+        of these argument types in ``_bound``: numba's dispatcher re-derives the types of the nine arguments,
+        about 60 arrays, at every call (≈ 2 µs, a tenth of a B = 1 slot). ``_bound`` holds the kernel and the
+        tuples it was found for; every rebuild of a tuple or of the kernel sets it to None, and a call whose own
+        arrays (``bc``, ``active``) could type differently (not C-contiguous, aligned and writable) goes through
+        the dispatcher again."""
+        kernel = self._kernel
+        tail = (
             perturbations,
             self._k_missions,
             self._k_graphs,
@@ -855,9 +885,15 @@ class BatchSimulator:
             self._k_outputs,
             *((self._k_edges,) if self._per_edge else ()),  # the *_edges entry points take the Edges last
         )
-        return StepResult(
-            float(self.slots.max() * self.dt), self.P, self.eps0, self.delivered.sum(axis=1), self.diverged
-        )
+        args = (self._k_episodes, bc, active, *tail)
+        kernel(*args)
+        self._bound = None
+        overloads = getattr(kernel, "overloads", None)  # a numba dispatcher (the threaded kernel is a partial)
+        if overloads is None or not (bc.flags.carray and active.flags.carray):
+            return
+        compiled = overloads.get(tuple(kernel.typeof_pyval(a) for a in args))
+        if compiled is not None:
+            self._bound = (kernel, perturbations, compiled.entry_point, tail)
 
     def _route(self, bc: np.ndarray, active: np.ndarray) -> None:
         """Per-edge estimates (D38): the channel routes the slot's messages (D37) before the kernel runs."""
@@ -892,7 +928,7 @@ class BatchSimulator:
         "_ch_acked",
     )  # fmt: skip
     #: [B, …] arrays that are not an episode's state: constants and scratch.
-    _NOT_EPISODE_STATE = ("_arange", "_zero_dbuf", "_d_pos_zero", "_edge_rows")
+    _NOT_EPISODE_STATE = ("_arange", "_zero_dbuf", "_d_pos_zero", "_edge_rows", "_running")
     #: The channel's arrays, sized by the batch's graphs and delays: copied into their leading block.
     _CHANNEL_FILL = {"_ch_cdf": 1.0, "_ch_pending": -1, "_ch_last_arrival": -1}
 
@@ -919,6 +955,7 @@ class BatchSimulator:
         if graphs is not self.graphs:
             self.graphs = graphs
             self._k_graphs = tuple(graphs)
+            self._bound = None
         self._fit_channel(at_least=source)
         if source._ch_cdf.shape[1] > self._ch_cdf.shape[1]:
             self._ch_cdf = _grown(self._ch_cdf, (self.B, source._ch_cdf.shape[1]), 1.0)
@@ -941,6 +978,7 @@ class BatchSimulator:
         self._uniform = _UNKNOWN
         self._all_started = bool(self._started.all())
         self._perturbed = bool(self.dmax.any())
+        self._refill_in = 0  # the copied episodes' perturbation cursors are the source's
 
     # -- Theorem 1 -------------------------------------------------------------------------------------
     def trigger(self, eta: np.ndarray | float | None = None) -> np.ndarray:

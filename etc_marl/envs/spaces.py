@@ -43,7 +43,13 @@ def observation_box(normalization: str, shape: tuple[int, ...]) -> spaces.Box:
     return spaces.Box(-bound, bound, shape, np.float32)
 
 
+#: (−B, B) in float32 per normalisation, for the clip
+_CLIP_BOUNDS = {k: (np.float32(-v), np.float32(v)) for k, v in OBS_BOUNDS.items()}
+
+
 def clip_observations(obs: np.ndarray, normalization: str) -> np.ndarray:
     """Observations clipped into the declared bound, in place (float32 [..., OBS_DIM])."""
-    bound = np.float32(obs_bound(normalization))
-    return np.clip(obs, -bound, bound, out=obs)
+    lo, hi = _CLIP_BOUNDS[normalization]
+    # np.clip's result (NaN stays NaN) from its two ufuncs: np.clip's Python layers cost 3× these on a small batch,
+    # and an episode driver clips every slot
+    return np.minimum(np.maximum(obs, lo, out=obs), hi, out=obs)
