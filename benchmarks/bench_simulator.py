@@ -67,8 +67,9 @@ def measure(scenario, B: int | None, min_seconds: float, per_edge: bool | None =
 
 
 def kernel_alone_us(scenario, calls: int = 20_000) -> float:
-    """µs per call of the compiled slot function alone at B = 1 (no dispatcher, no Python around it): the slot of
-    one running episode, its clock and perturbation cursor put back before each call (the best of five runs)."""
+    """CPU µs per call of the compiled slot function alone at B = 1 (no dispatcher, no Python around it): the slot
+    of one running episode, its clock and perturbation cursor put back before each call (the best of five runs;
+    CPU time, as the machine is shared)."""
     sim = BatchSimulator(scenario, 1)
     sim.reset(seed=0)
     for _ in range(3):
@@ -81,12 +82,12 @@ def kernel_alone_us(scenario, calls: int = 20_000) -> float:
     slot, cursor = int(slots[0]), int(pos[0])
     best = float("inf")
     for _ in range(5):
-        start = time.perf_counter()
+        start = time.process_time()
         for _ in range(calls):
             slots[0] = slot
             pos[0] = cursor
             kernel(episodes, bc, active, *tail)
-        best = min(best, (time.perf_counter() - start) / calls)
+        best = min(best, (time.process_time() - start) / calls)
     return 1e6 * best
 
 
@@ -233,8 +234,11 @@ def main() -> None:
                 extra = ""
                 if B == 1:  # the slot's own arithmetic against the whole slot (issue 16's goal: 60 000 slots/s)
                     r["kernel_us"] = kernel_alone_us(sc)
-                    r["slot_us"] = 1e6 / r["episode_slots_per_s"]
-                    extra = f"   slot {r['slot_us']:.2f} µs, of which the compiled slot {r['kernel_us']:.2f} µs"
+                    r["slot_cpu_us"] = r["cpu_us_per_agent_slot"] * sc.N
+                    extra = (
+                        f"   CPU per slot {r['slot_cpu_us']:.2f} µs ({1e6 / r['slot_cpu_us']:,.0f} per CPU second), "
+                        f"of which the compiled slot {r['kernel_us']:.2f} µs"
+                    )
                 rows.append(r)
                 if not args.json:
                     print(

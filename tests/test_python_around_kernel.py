@@ -197,3 +197,23 @@ def test_the_observer_refuses_an_unknown_normalization():
     sim = BatchSimulator("di-formation", 1)
     with pytest.raises(ValueError, match="obs_normalization"):
         Observer(sim, "minmax")
+
+
+def test_the_environment_observes_its_current_simulator():
+    """FormationBatch keeps an Observer: a new simulator (a family's reset binds one) or normalisation gets a new
+    one."""
+    from etc_marl.envs.core import FormationBatch
+    from etc_marl.envs.spaces import clip_observations
+
+    core = FormationBatch("di-formation", 2)
+    obs = core.reset([1, 2])
+    assert obs.tobytes() == clip_observations(local_observations(core.sim, "symlog"), "symlog").tobytes()
+    old = core.sim
+    core._bind(preset("di-tracking"))
+    core.sim.reset(seed=[3, 4])
+    assert core.sim is not old
+    want = clip_observations(local_observations(core.sim, "symlog"), "symlog")
+    assert core.observations().tobytes() == want.tobytes()
+    core.obs_normalization = "none"
+    want = clip_observations(local_observations(core.sim, "none"), "none")
+    assert core.observations().tobytes() == want.tobytes()

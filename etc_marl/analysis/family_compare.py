@@ -290,7 +290,10 @@ def _run_batch(policy: Policy, scenarios: list[Scenario], seeds: list[int]) -> l
     observe = Observer(sim, norm)  # local_observations(sim, norm), its arguments gathered once
     for k in range(1, P.shape[0]):
         act = np.asarray(policy(clip_observations(observe(), norm))).reshape(B, N)
-        sim.step(sim.trigger(eta=act.astype(np.float64)) if eta else act.astype(bool))
+        if eta:
+            sim.step(sim.trigger(eta=act.astype(np.float64)))
+        else:  # the step only reads the decisions: a policy's booleans need no copy
+            sim.step(act if act.dtype == np.bool_ else act.astype(bool))
         P[k] = sim.P
     messages = sim.messages.sum(axis=1)  # [B]
     return [

@@ -203,7 +203,8 @@ class Observer:
         self.sim = sim
         self.ack = bool(getattr(sim, "ack", False))
         self.shape = (sim.B, sim.N, obs_dim(self.ack))
-        self.symlog = check_normalization(normalization) == "symlog"
+        self.normalization = check_normalization(normalization)
+        self.symlog = normalization == "symlog"
         self.tracking = sim.scenarios[0].reference is not None  # shared by a batch's episodes (D32, D36)
         self._head = (sim.X, sim.gbar, sim.sbar, sim.sides, sim.slots, sim.last_broadcast)
         # without a reference ε_i is reported as 0: q itself stands for q_i* (a view of X, as X never moves)

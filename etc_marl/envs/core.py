@@ -33,7 +33,7 @@ import numpy as np
 
 from etc_marl.core.layout import LHS1, LHS2, RHS1, RHS2
 from etc_marl.core.metrics import r_com
-from etc_marl.core.observation import check_normalization, local_observations, obs_dim
+from etc_marl.core.observation import Observer, check_normalization, obs_dim
 from etc_marl.core.reference import agent_targets
 from etc_marl.core.simulator import DEFAULT_BOUND, BatchSimulator, episode_seeds
 from etc_marl.envs.actions import ActionSpec, agent_namer, validate, validate_one
@@ -193,6 +193,7 @@ class FormationBatch:
         self._shares = np.zeros((B, 0, 0))  # per-episode shares of P (missions: _installed)
         self.obs_dim = obs_dim(sc.channel.ack)  # layout 2 over a channel with acknowledgements (D40)
         self.randomize = self._check_randomize(randomize)
+        self._observer: Observer | None = None  # local_observations of self.sim, its arguments gathered once
         self._bind(sc)
 
     def _bind(self, sc: Scenario) -> None:
@@ -367,7 +368,10 @@ class FormationBatch:
     def observations(self) -> np.ndarray:
         """Every agent's local view [B, N, OBS_DIM] (float32), inside the declared bound of
         :mod:`etc_marl.envs.spaces`."""
-        return clip_observations(local_observations(self.sim, self.obs_normalization), self.obs_normalization)
+        observe = self._observer
+        if observe is None or observe.sim is not self.sim or observe.normalization != self.obs_normalization:
+            observe = self._observer = Observer(self.sim, self.obs_normalization)
+        return clip_observations(observe(), self.obs_normalization)
 
     def tracking_errors(self) -> np.ndarray:
         """ε_i = q_i − q_i* [B, N, n] (zeros without a reference)."""
