@@ -307,9 +307,10 @@ class BatchSimulator:
         self._all_started = False
         # slots every episode can still take before one of them may need a refill of its perturbations (_advance)
         self._refill_in = 0
-        self._running = np.zeros(B, dtype=np.bool_)  # step's mask of the episodes it steps (filled each call)
+        self._running = np.zeros(B, dtype=np.bool_)  # scratch of `done` (the episodes still running)
         self._shape = (B, N)
-        # the compiled slot function of the kernel's arguments, found once (_bind): (kernel, perturbations, entry)
+        # the compiled slot function of the kernel's arguments, found once (_bind): (kernel, perturbations, entry,
+        # the arguments after the first three)
         self._bound: tuple | None = None
         self._ctc = np.zeros((B, N), dtype=np.bool_)
         self.delivered = np.zeros((B, N), dtype=np.bool_)  # the messages actually sent in the last slot
