@@ -91,6 +91,7 @@ class EvolutionConfig:
     action_mode: str = "broadcast"  # "eta": the policy sets agent i's Theorem 1 threshold η each slot (D45)
     eta_max: float = 10.0  # "eta": η ∈ [0, eta_max], from the unit output a ∈ [−1, 1] (clipped)
     init_eta: float = 1.25  # "eta" without init: start from the constant η (the analytic trigger at that η)
+    average: int = 0  # validate (and keep) the mean of the last `average` generations' parameters; 0: the last's
 
     def __post_init__(self) -> None:
         k = self.init_period
@@ -120,6 +121,9 @@ class EvolutionConfig:
             raise ValueError(f"init_eta: got {self.init_eta!r}, expected a number in [0, eta_max = {self.eta_max}]")
         if self.objective not in OBJECTIVES:
             raise ValueError(f"objective: got {self.objective!r}, expected one of {OBJECTIVES}")
+        a = self.average
+        if isinstance(a, bool) or not isinstance(a, int) or a < 0:
+            raise ValueError(f"average: got {a!r}, expected an integer >= 0 (generations averaged; 0: none)")
         for name in ("generations", "population", "draws", "validate_every", "validation_draws", "pool"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -464,10 +468,13 @@ def evolve(
     m = np.zeros_like(w)
     v = np.zeros_like(w)
     gen0, best_w, best_cost, steps = 0, w.copy(), math.inf, 0
+    recent = np.zeros((0, w.size))  # the last `average` generations' parameters (their mean is validated)
     if state_file.exists():
         with np.load(state_file) as z:
             w, m, v = z["w"], z["m"], z["v"]
             gen0, best_w, best_cost, steps = int(z["gen"]), z["best_w"], float(z["best_cost"]), int(z["steps"])
+            if "recent" in z.files:
+                recent = z["recent"]
     val_seeds = list(range(VALIDATION_SEED, VALIDATION_SEED + cfg.validation_draws))
     val_sc = fam.draws(val_seeds)
     periodic = cfg.objective in ("periodic", "baselines")
@@ -536,6 +543,8 @@ def evolve(
         m = b1 * m + (1 - b1) * grad
         v = b2 * v + (1 - b2) * grad * grad
         w = w - cfg.lr * (m / (1 - b1**t)) / (np.sqrt(v / (1 - b2**t)) + 1e-8)
+        if cfg.average > 0:  # a Polyak average: one generation's step carries its draws' noise, the mean less
+            recent = np.concatenate([recent, w[None]])[-cfg.average :]
         row = {
             "generation": g,
             "train_cost": float(cost[0]),
@@ -544,13 +553,16 @@ def evolve(
             "wall_s": round(time.perf_counter() - t0, 1),
         }
         if (g + 1) % cfg.validate_every == 0 or g + 1 == cfg.generations:
-            val = evaluate_population(w[None], sizes, val_sc, val_seeds, run_eta)
+            kept = recent.mean(axis=0) if cfg.average > 0 else w
+            val = evaluate_population(kept[None], sizes, val_sc, val_seeds, run_eta)
             steps += val["agent_steps"]
             vc = validation_cost(val)
             row["validation_cost"] = vc
             if vc < best_cost:
-                best_cost, best_w = vc, w.copy()
+                best_cost, best_w = vc, kept.copy()
         state = {"w": w, "m": m, "v": v, "gen": g + 1, "best_w": best_w, "best_cost": best_cost, "steps": steps}
+        if cfg.average > 0:
+            state["recent"] = recent
         atomic_write(state_file, lambda fh, state=state: np.savez(fh, **state))
         log_progress(out, row, log)
     meta = {

@@ -83,6 +83,9 @@ class FamilyTrainConfig:
     """hold the policy at P_T, P_tail ≤ this × always-broadcast's on each draw (penalised above; default: none)"""
     cap: Literal["draw", "mean"] = "draw"
     """max_error holds each draw's P, or ("mean") the geometric mean of P/always over a generation's draws"""
+    average: int = 0
+    """keep the mean of the last AVERAGE generations' parameters (validated, and the policy if best there)
+    instead of one generation's (0: one generation's, as before)"""
     sigma: float = 0.05
     """the evolution strategy's perturbation (parameter units)"""
     lr: float = 0.03
@@ -117,6 +120,7 @@ class FamilyTrainConfig:
             init_period=self.init_period if since else None,
             action_mode=self.action_mode,
             init_eta=self.init_eta,
+            average=self.average,
         )
 
     def refine(self, init: str) -> EvolutionConfig:
