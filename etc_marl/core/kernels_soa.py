@@ -44,56 +44,68 @@ from etc_marl.core.layout import LHS1, LHS2, RHS1, RHS2
 from etc_marl.core.reference import FORMATION_ONLY, MANOEUVRE, OMEGA, POSITION, VELOCITY, reference3
 from etc_marl.models import DI
 
-#: Episodes per chunk: the width of the scratch's lane axis.
+#: Episodes per chunk: the lane axis of the scratch, a compile-time constant so that LLVM knows every offset
+#: between two rows of a chunk and checks aliasing once per array, not once per access.
 LANES = 32
 #: The double integrator's sizes and state columns (etc_marl.core.layout with n = p = 2).
 n, p, S = 2, 2, 12
 Q, QD, TH, QH, QHD, THH = 0, 2, 4, 6, 8, 10
-# the stages of a chunk, SoAScratch.stages[w, N_STAGE, N, S, LANES]
+# the stages of a chunk, SoAScratch.stages[w, N_STAGE, N·S·LANES]
 ZC, X0, XT, K1, K2, K3, K4 = range(7)  # the chunk's state, x(t₀), the RK4 trial state, k₁ … k₄
 N_STAGE = 7
+# Rows of a chunk's lane data SoAScratch.lanes[w, rows · LANES]: first the chunk's own rows — the reference
+# (q₁*, q̇₁*, q̈₁*) [9], q₁(0) [2], the neighbour sums ḡ, ḡ̇ [4] and Σ_j k_ij(‖q̂̇_j‖ + η₂)² [1], P [1] — then
+# 8 rows per agent i at AG + 8 i: offsets p_i [2], 1/θ_i,1 and θ_i,2 (true), 1/θ̄_i,1 and θ̄_i,2 of the last
+# message, the slot's perturbation d_i [2]. The reciprocals are the present kernel's 1.0/θ₁ (mass_div), taken
+# once per slot instead of once per evaluation: the same division, so the same bits.
+REF, Q0, G, SK, OBS = 0, 9, 11, 15, 16
+AG = 17
+OFF, TT, THM, D = 0, 2, 4, 6
+
+
+def lane_rows(N: int) -> int:
+    """Rows of SoAScratch.lanes for N agents."""
+    return AG + 8 * N
 
 
 class SoAScratch(NamedTuple):
     """Work space of the SoA slot, one set per thread (W = numba's maximum number of threads)."""
 
-    stages: np.ndarray  # [W, 7, N, S, LANES] float64: the chunk's state, x(t₀), the trial state, k₁ … k₄
-    lanes: np.ndarray  # [W, lane_rows(N), LANES] float64: the chunk's per-episode data and sums (_rows)
+    stages: np.ndarray  # [W, 7, N·S·LANES] float64: the chunk's state, x(t₀), the trial state, k₁ … k₄
+    lanes: np.ndarray  # [W, lane_rows(N)·LANES] float64: the chunk's per-episode data and sums (REF …)
     bad: np.ndarray  # [W, LANES] bool: the lanes that left the bound in this slot
     Y: np.ndarray  # [W, n, p] float64: the present kernel's scratch, for a diverged lane's observation
-
-
-def lane_rows(N: int) -> int:
-    """Rows of SoAScratch.lanes for N agents (:func:`_rows`)."""
-    return 8 * N + 18
-
-
-@njit(cache=True, _nrt=False, inline="always")
-def _rows(N):
-    """First row of each block of SoAScratch.lanes[w]: offsets p_i [N, n], true θ_i [N, p], the messages'
-    θ̄ [N, p], the slot's perturbation d [N, n] (row + n·i + k); q₁(0) [n]; the reference (q₁*, q̇₁*, q̈₁*) [9];
-    the neighbour sums (ḡ, ḡ̇ [4], then Σ_j k_ij(‖q̂̇_j‖ + η₂)² [1]); P and ‖ε₀‖ [2]."""
-    off = 0
-    tt = 2 * N
-    thm = 4 * N
-    d = 6 * N
-    q0 = 8 * N
-    ref = q0 + 2
-    g = ref + 9
-    sk = g + 4
-    obs = sk + 1
-    return off, tt, thm, d, q0, ref, g, sk, obs
 
 
 def empty_scratch(N: int) -> SoAScratch:
     """SoA scratch for N agents of the double integrator, one set per thread (sized as kernels.empty_scratch)."""
     W = max(1, config.NUMBA_NUM_THREADS)
     return SoAScratch(
-        stages=np.zeros((W, N_STAGE, N, S, LANES)),
-        lanes=np.zeros((W, lane_rows(N), LANES)),
+        stages=np.zeros((W, N_STAGE, N * S * LANES)),
+        lanes=np.zeros((W, lane_rows(N) * LANES)),
         bad=np.zeros((W, LANES), dtype=np.bool_),
         Y=np.zeros((W, n, p)),
     )
+
+
+# Flat indices, unsigned: numba then adds no negative-index wrap-around, which would hide from LLVM that the
+# lanes of a row are consecutive.
+@njit(cache=True, _nrt=False, inline="always")
+def _z(i, k, l):
+    """Index of agent i's state column k, lane l, in a stage."""
+    return np.uint64((i * S + k) * LANES + l)
+
+
+@njit(cache=True, _nrt=False, inline="always")
+def _w(r, l):
+    """Index of the chunk's row r, lane l, in the lane data."""
+    return np.uint64(r * LANES + l)
+
+
+@njit(cache=True, _nrt=False, inline="always")
+def _a(i, c, l):
+    """Index of agent i's row c (OFF, TT, THM, D + 0 or 1), lane l, in the lane data."""
+    return np.uint64((AG + 8 * i + c) * LANES + l)
 
 
 @njit(cache=True, _nrt=False)
@@ -124,106 +136,108 @@ def qualifies(ep, active, out, graphs):
 
 
 @njit(cache=True, _nrt=False, error_model="numpy")
-def _reference_lanes(prm, t, q1s0, b0, L, W, R):
-    """W[R:R+9, l] = (q₁*, q̇₁*, q̈₁*)(t) of episode b0 + l, as reference.reference3 with n = 2 computes them
-    (its expressions, with sin/cos of the shared t taken once)."""
+def _reference_lanes(prm, t, q1s0, b0, L, W):
+    """Rows REF … REF + 8 = (q₁*, q̇₁*, q̈₁*)(t) of each lane, as reference.reference3 with n = 2 computes them
+    (its expressions, with sin/cos of the shared t taken once); q₁(0) from rows Q0. Lanes past L (the last
+    chunk's padding) repeat lane 0's episode."""
     mode = prm.ref_mode
     h = 0.0  # reference3's heading switch, 0 for n = 2
     if mode == VELOCITY:
         s = math.sin(OMEGA * t)
         c = math.cos(OMEGA * t)
-        for l in range(L):
-            W[R, l] = q1s0[b0 + l, 0] + 10.0 * (1.0 - c)
-            W[R + 1, l] = q1s0[b0 + l, 1] + 10.0 * s
-            W[R + 2, l] = 0.0 + h * 0.2 * t * t
-            W[R + 3, l] = 4.0 * s
-            W[R + 4, l] = 4.0 * c
-            W[R + 5, l] = h * 0.4 * t
-            W[R + 6, l] = 1.6 * c
-            W[R + 7, l] = -1.6 * s
-            W[R + 8, l] = h * 0.4
+        for l in range(LANES):
+            W[_w(REF, l)] = W[_w(Q0, l)] + 10.0 * (1.0 - c)
+            W[_w(REF + 1, l)] = W[_w(Q0 + 1, l)] + 10.0 * s
+            W[_w(REF + 2, l)] = 0.0 + h * 0.2 * t * t
+            W[_w(REF + 3, l)] = 4.0 * s
+            W[_w(REF + 4, l)] = 4.0 * c
+            W[_w(REF + 5, l)] = h * 0.4 * t
+            W[_w(REF + 6, l)] = 1.6 * c
+            W[_w(REF + 7, l)] = -1.6 * s
+            W[_w(REF + 8, l)] = h * 0.4
     elif mode == POSITION:
         s = math.sin(OMEGA * t)
         c = math.cos(OMEGA * t)
-        for l in range(L):
-            W[R, l] = 4.0 * s
-            W[R + 1, l] = 4.0 * c
-            W[R + 2, l] = h * 0.4 * t
-            W[R + 3, l] = 1.6 * c
-            W[R + 4, l] = -1.6 * s
-            W[R + 5, l] = h * 0.4
-            W[R + 6, l] = -0.64 * s
-            W[R + 7, l] = -0.64 * c
-            W[R + 8, l] = 0.0
+        for l in range(LANES):
+            W[_w(REF, l)] = 4.0 * s
+            W[_w(REF + 1, l)] = 4.0 * c
+            W[_w(REF + 2, l)] = h * 0.4 * t
+            W[_w(REF + 3, l)] = 1.6 * c
+            W[_w(REF + 4, l)] = -1.6 * s
+            W[_w(REF + 5, l)] = h * 0.4
+            W[_w(REF + 6, l)] = -0.64 * s
+            W[_w(REF + 7, l)] = -0.64 * c
+            W[_w(REF + 8, l)] = 0.0
     elif mode == MANOEUVRE:  # each episode its own manoeuvre: reference3 itself, lane by lane (not vectorised)
-        for l in range(L):
-            pos, vel, acc = reference3(mode, prm.ref_params, t, q1s0, b0 + l, 2)
+        for l in range(LANES):
+            b = b0 + l if l < L else b0
+            pos, vel, acc = reference3(mode, prm.ref_params, t, q1s0, b, 2)
             for k in range(3):
-                W[R + k, l] = pos[k]
-                W[R + 3 + k, l] = vel[k]
-                W[R + 6 + k, l] = acc[k]
+                W[_w(REF + k, l)] = pos[k]
+                W[_w(REF + 3 + k, l)] = vel[k]
+                W[_w(REF + 6 + k, l)] = acc[k]
     else:  # formation only: q₁* = q₁(0), no motion
-        for l in range(L):
-            W[R, l] = q1s0[b0 + l, 0]
-            W[R + 1, l] = q1s0[b0 + l, 1]
+        for l in range(LANES):
+            W[_w(REF, l)] = W[_w(Q0, l)]
+            W[_w(REF + 1, l)] = W[_w(Q0 + 1, l)]
             for k in range(2, 9):
-                W[R + k, l] = 0.0
+                W[_w(REF + k, l)] = 0.0
 
 
 @njit(cache=True, _nrt=False, inline="always")
-def _ref3(W, R, l):
+def _ref3(W, l):
     """Lane l's (q₁*, q̇₁*, q̈₁*) as 3-tuples."""
     return (
-        (W[R, l], W[R + 1, l], W[R + 2, l]),
-        (W[R + 3, l], W[R + 4, l], W[R + 5, l]),
-        (W[R + 6, l], W[R + 7, l], W[R + 8, l]),
+        (W[_w(REF, l)], W[_w(REF + 1, l)], W[_w(REF + 2, l)]),
+        (W[_w(REF + 3, l)], W[_w(REF + 4, l)], W[_w(REF + 5, l)]),
+        (W[_w(REF + 6, l)], W[_w(REF + 7, l)], W[_w(REF + 8, l)]),
     )
 
 
 @njit(cache=True, _nrt=False, inline="always")
-def _target3(W, OFF, i, q1s, l):
+def _target3(W, i, q1s, l):
     """q_i* = q₁* + (p_i − p₁) (reference.agent_target3, n = 2) of lane l."""
-    off = (W[OFF + 2 * i, l] - W[OFF, l], W[OFF + 2 * i + 1, l] - W[OFF + 1, l], 0.0)
+    off = (W[_a(i, OFF, l)] - W[_a(0, OFF, l)], W[_a(i, OFF + 1, l)] - W[_a(0, OFF + 1, l)], 0.0)
     return vec3.add(q1s, off)
 
 
 @njit(cache=True, _nrt=False, error_model="numpy")
-def _gradient_sums(Z, W, L, i, nbr_ptr, nbr_idx, nbr_w, k0, rows):
-    """W[G:G+4, l] = (ḡ_i, ḡ̇_i) of lane l (formation.formation_gradient_bar, n = 2): k₀ ε_i, then the
+def _gradient_sums(Z, W, i, nbr_ptr, nbr_idx, nbr_w, k0):
+    """Rows G … G + 3 = (ḡ_i, ḡ̇_i) of each lane (formation.formation_gradient_bar, n = 2): k₀ ε_i, then the
     neighbours' terms added in CSR order; each lane its own sums."""
-    OFF, _, _, _, _, R, G, _, _ = rows
-    for l in range(L):
-        qi = (Z[i, Q, l], Z[i, Q + 1, l], 0.0)
-        qdi = (Z[i, QD, l], Z[i, QD + 1, l], 0.0)
-        q1s, qsd, _ = _ref3(W, R, l)
-        qs = _target3(W, OFF, i, q1s, l)
+    for l in range(LANES):
+        qi = (Z[_z(i, Q, l)], Z[_z(i, Q + 1, l)], 0.0)
+        qdi = (Z[_z(i, QD, l)], Z[_z(i, QD + 1, l)], 0.0)
+        q1s, qsd, _ = _ref3(W, l)
+        qs = _target3(W, i, q1s, l)
         eps = vec3.sub(qi, qs)
         epsd = vec3.sub(qdi, qsd)
-        W[G, l] = k0 * eps[0]
-        W[G + 1, l] = k0 * eps[1]
-        W[G + 2, l] = k0 * epsd[0]
-        W[G + 3, l] = k0 * epsd[1]
+        W[_w(G, l)] = k0 * eps[0]
+        W[_w(G + 1, l)] = k0 * eps[1]
+        W[_w(G + 2, l)] = k0 * epsd[0]
+        W[_w(G + 3, l)] = k0 * epsd[1]
     for e in range(nbr_ptr[i], nbr_ptr[i + 1]):
         j = nbr_idx[e]
         w = nbr_w[e]
-        for l in range(L):
-            W[G, l] += w * (Z[i, Q, l] - Z[j, QH, l] - (W[OFF + 2 * i, l] - W[OFF + 2 * j, l]))
-            W[G + 1, l] += w * (Z[i, Q + 1, l] - Z[j, QH + 1, l] - (W[OFF + 2 * i + 1, l] - W[OFF + 2 * j + 1, l]))
-            W[G + 2, l] += w * (Z[i, QD, l] - Z[j, QHD, l])
-            W[G + 3, l] += w * (Z[i, QD + 1, l] - Z[j, QHD + 1, l])
+        for l in range(LANES):
+            W[_w(G, l)] += w * (Z[_z(i, Q, l)] - Z[_z(j, QH, l)] - (W[_a(i, OFF, l)] - W[_a(j, OFF, l)]))
+            W[_w(G + 1, l)] += w * (
+                Z[_z(i, Q + 1, l)] - Z[_z(j, QH + 1, l)] - (W[_a(i, OFF + 1, l)] - W[_a(j, OFF + 1, l)])
+            )
+            W[_w(G + 2, l)] += w * (Z[_z(i, QD, l)] - Z[_z(j, QHD, l)])
+            W[_w(G + 3, l)] += w * (Z[_z(i, QD + 1, l)] - Z[_z(j, QHD + 1, l)])
 
 
 @njit(cache=True, _nrt=False, inline="always")
-def _agent_terms(Z, W, i, l, k0, kp, rows):
+def _agent_terms(Z, W, i, l, k0, kp):
     """Lane l's q_i, q̇_i, q_i*, q̇_i*, q̈_i*, ḡ_i, s̄_i, p̄_i, p̄̇_i (kernels._agent_terms), ḡ and ḡ̇ read from
     the sums of :func:`_gradient_sums` (their third components k₀ ε_i's, as there)."""
-    OFF, _, _, _, _, R, G, _, _ = rows
-    qi = (Z[i, Q, l], Z[i, Q + 1, l], 0.0)
-    qdi = (Z[i, QD, l], Z[i, QD + 1, l], 0.0)
-    q1s, qsd, qsdd = _ref3(W, R, l)
-    qs = _target3(W, OFF, i, q1s, l)
-    gb = (W[G, l], W[G + 1, l], k0 * vec3.sub(qi, qs)[2])
-    gbd = (W[G + 2, l], W[G + 3, l], k0 * vec3.sub(qdi, qsd)[2])
+    qi = (Z[_z(i, Q, l)], Z[_z(i, Q + 1, l)], 0.0)
+    qdi = (Z[_z(i, QD, l)], Z[_z(i, QD + 1, l)], 0.0)
+    q1s, qsd, qsdd = _ref3(W, l)
+    qs = _target3(W, i, q1s, l)
+    gb = (W[_w(G, l)], W[_w(G + 1, l)], k0 * vec3.sub(qi, qs)[2])
+    gbd = (W[_w(G + 2, l)], W[_w(G + 3, l)], k0 * vec3.sub(qdi, qsd)[2])
     sb = vec3.axpy(kp, gb, vec3.sub(qdi, qsd))  # control.sliding_terms
     pb = vec3.axpy(kp, gb, vec3.scale(-1.0, qsd))
     pbd = vec3.axpy(kp, gbd, vec3.scale(-1.0, qsdd))
@@ -231,68 +245,66 @@ def _agent_terms(Z, W, i, l, k0, kp, rows):
 
 
 @njit(cache=True, _nrt=False, error_model="numpy")
-def _rhs(Z, dZ, W, L, t, b0, q1s0, nbr_ptr, nbr_idx, nbr_w, prm, rows):
-    """dZ[N, S, L] = dX/dt of the chunk's lanes at time t (kernels._rhs for the double integrator, shared
-    estimates): the closed loop (eqs. (1), (19), (20)) and the estimators (eq. (21) or D10's constant one)."""
-    N = Z.shape[0]
-    OFF, TT, THM, D, _, R, _, _, _ = rows
+def _rhs(Z, dZ, W, N, t, q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm):
+    """dZ = dX/dt of the chunk's lanes at time t (kernels._rhs for the double integrator, shared estimates):
+    the closed loop (eqs. (1), (19), (20)) and the estimators (eq. (21) or D10's constant one)."""
     kp, kg, ks, k0, gamma = prm.kp, prm.kg, prm.ks, prm.k0, prm.gamma
     body = prm.body_frame
     accurate = prm.estimator == ACCURATE
-    _reference_lanes(prm, t, q1s0, b0, L, W, R)
+    _reference_lanes(prm, t, q1s0, b0, L, W)
     for i in range(N):
-        _gradient_sums(Z, W, L, i, nbr_ptr, nbr_idx, nbr_w, k0, rows)
-        for l in range(L):
-            qi, qdi, qs, qsd, qsdd, gb, sb, pb, pbd = _agent_terms(Z, W, i, l, k0, kp, rows)
+        _gradient_sums(Z, W, i, nbr_ptr, nbr_idx, nbr_w, k0)
+        for l in range(LANES):
+            qi, qdi, qs, qsd, qsdd, gb, sb, pb, pbd = _agent_terms(Z, W, i, l, k0, kp)
             # τ_i (control.control_input with the DI's M̄ = θ̄₁ I, C̄ = θ̄₂ ‖q̇‖ I)
-            y_theta = vec3.add(vec3.scale(Z[i, TH, l], pbd), vec3.scale(Z[i, TH + 1, l] * vec3.norm(qdi), pb))
+            nv = vec3.norm(qdi)
+            y_theta = vec3.add(vec3.scale(Z[_z(i, TH, l)], pbd), vec3.scale(Z[_z(i, TH + 1, l)] * nv, pb))
             tau = vec3.sub(vec3.scale(-1.0, vec3.axpy(ks, sb, vec3.scale(kg, gb))), y_theta)
-            d = (W[D + 2 * i, l], W[D + 2 * i + 1, l], 0.0)
+            d = (W[_a(i, D, l)], W[_a(i, D + 1, l)], 0.0)
             if body:  # d in the body frame: J(ψ) with ψ = 0 for the DI, as the present kernel computes it
                 c = math.cos(qi[2])
                 s = math.sin(qi[2])
                 d = (c * d[0] - s * d[1], s * d[0] + c * d[1], d[2])
             # M(q) q̈ = τ + d − C(q, q̇) q̇ with the true θ (eq. 1)
-            rhs = vec3.sub(vec3.add(tau, d), vec3.scale(W[TT + 2 * i + 1, l] * vec3.norm(qdi), qdi))
-            acc = vec3.scale(1.0 / W[TT + 2 * i, l], rhs)
-            dZ[i, Q, l] = qdi[0]
-            dZ[i, Q + 1, l] = qdi[1]
-            dZ[i, QD, l] = acc[0]
-            dZ[i, QD + 1, l] = acc[1]
+            rhs = vec3.sub(vec3.add(tau, d), vec3.scale(W[_a(i, TT + 1, l)] * nv, qdi))
+            acc = vec3.scale(W[_a(i, TT, l)], rhs)  # the row holds 1.0/θ₁
+            dZ[_z(i, Q, l)] = qdi[0]
+            dZ[_z(i, Q + 1, l)] = qdi[1]
+            dZ[_z(i, QD, l)] = acc[0]
+            dZ[_z(i, QD + 1, l)] = acc[1]
             if gamma == 0.0:  # θ̄̇_i = γ Yᵀ s̄_i (eq. 20), Y = [p̄̇, ‖q̇‖ p̄]
-                dZ[i, TH, l] = 0.0
-                dZ[i, TH + 1, l] = 0.0
+                dZ[_z(i, TH, l)] = 0.0
+                dZ[_z(i, TH + 1, l)] = 0.0
             else:
-                nv = vec3.norm(qdi)
                 a0 = 0.0
                 a0 += pbd[0] * sb[0]
                 a0 += pbd[1] * sb[1]
                 a1 = 0.0
                 a1 += nv * pb[0] * sb[0]
                 a1 += nv * pb[1] * sb[1]
-                dZ[i, TH, l] = gamma * a0
-                dZ[i, TH + 1, l] = gamma * a1
+                dZ[_z(i, TH, l)] = gamma * a0
+                dZ[_z(i, TH + 1, l)] = gamma * a1
             if accurate:  # estimators.accurate_estimator_rhs with the DI's model
-                qh = (Z[i, QH, l], Z[i, QH + 1, l], 0.0)
-                qhd = (Z[i, QHD, l], Z[i, QHD + 1, l], 0.0)
-                dZ[i, QH, l] = qhd[0]
-                dZ[i, QH + 1, l] = qhd[1]
+                qh = (Z[_z(i, QH, l)], Z[_z(i, QH + 1, l)], 0.0)
+                qhd = (Z[_z(i, QHD, l)], Z[_z(i, QHD + 1, l)], 0.0)
+                dZ[_z(i, QH, l)] = qhd[0]
+                dZ[_z(i, QH + 1, l)] = qhd[1]
                 c = kp * k0
                 eh = vec3.sub(qh, qs)
                 ehd = vec3.sub(qhd, qsd)
                 mh = vec3.sub(vec3.scale(c, eh), qsd)
                 mhd = vec3.sub(vec3.scale(c, ehd), qsdd)
                 nh = vec3.norm(qhd)
-                y_theta = vec3.add(vec3.scale(Z[i, THH, l], mhd), vec3.scale(Z[i, THH + 1, l] * nh, mh))
+                y_theta = vec3.add(vec3.scale(Z[_z(i, THH, l)], mhd), vec3.scale(Z[_z(i, THH + 1, l)] * nh, mh))
                 sh = vec3.axpy(c, eh, ehd)
                 tau_hat = vec3.sub(vec3.sub(vec3.scale(-ks, sh), vec3.scale(kg * k0, eh)), y_theta)
-                cq = vec3.scale(W[THM + 2 * i + 1, l] * nh, qhd)
-                acc = vec3.scale(1.0 / W[THM + 2 * i, l], vec3.sub(tau_hat, cq))
-                dZ[i, QHD, l] = acc[0]
-                dZ[i, QHD + 1, l] = acc[1]
+                cq = vec3.scale(W[_a(i, THM + 1, l)] * nh, qhd)
+                acc = vec3.scale(W[_a(i, THM, l)], vec3.sub(tau_hat, cq))  # the row holds 1.0/θ̄₁
+                dZ[_z(i, QHD, l)] = acc[0]
+                dZ[_z(i, QHD + 1, l)] = acc[1]
                 if gamma == 0.0:
-                    dZ[i, THH, l] = 0.0
-                    dZ[i, THH + 1, l] = 0.0
+                    dZ[_z(i, THH, l)] = 0.0
+                    dZ[_z(i, THH + 1, l)] = 0.0
                 else:
                     a0 = 0.0
                     a0 += mhd[0] * sh[0]
@@ -300,73 +312,71 @@ def _rhs(Z, dZ, W, L, t, b0, q1s0, nbr_ptr, nbr_idx, nbr_w, prm, rows):
                     a1 = 0.0
                     a1 += nh * mh[0] * sh[0]
                     a1 += nh * mh[1] * sh[1]
-                    dZ[i, THH, l] = gamma * a0
-                    dZ[i, THH + 1, l] = gamma * a1
+                    dZ[_z(i, THH, l)] = gamma * a0
+                    dZ[_z(i, THH + 1, l)] = gamma * a1
             else:  # constant estimator: q̂, q̂̇, θ̂ held (D10)
                 for k in range(QH, S):
-                    dZ[i, k, l] = 0.0
+                    dZ[_z(i, k, l)] = 0.0
 
 
 @njit(cache=True, _nrt=False, error_model="numpy")
-def _observe(Z, W, L, t, b0, q1s0, graph, tmin, tmax, prm, rows, out):
+def _observe(Z, W, N, L, t, q1s0, b0, graph, tmin, tmax, prm, out):
     """P, ‖ε₀‖, ḡ, s̄ and Theorem 1's sides of the chunk's lanes at time t into out's rows b0 … b0 + L − 1
     (kernels._observe_episode and triggering.trigger_sides for the double integrator)."""
-    N = Z.shape[0]
-    OFF, _, _, _, _, R, _, SK, OBS = rows
     kp, kg, ks, k0, b, kM, kC = prm.kp, prm.kg, prm.ks, prm.k0, prm.b, prm.kM, prm.kC
     alpha_M, eta, eta2 = graph.alpha_M, prm.eta, prm.eta2
     nbr_ptr, nbr_idx, nbr_w = graph.nbr_ptr, graph.nbr_idx, graph.nbr_w
-    _reference_lanes(prm, t, q1s0, b0, L, W, R)
-    # P(q, t) (formation.potential_energy_episode), one lane at a time per edge
-    for l in range(L):
-        W[OBS, l] = 0.0
+    _reference_lanes(prm, t, q1s0, b0, L, W)
+    # P(q, t) (formation.potential_energy_episode), edge after edge in each lane
+    for l in range(LANES):
+        W[_w(OBS, l)] = 0.0
     for m in range(graph.edge_i.shape[0]):
         ia = graph.edge_i[m]
         ja = graph.edge_j[m]
         w = graph.edge_w[m]
-        for l in range(L):
+        for l in range(LANES):
             s = 0.0
             for k in range(n):
-                r = Z[ia, Q + k, l] - Z[ja, Q + k, l] - (W[OFF + 2 * ia + k, l] - W[OFF + 2 * ja + k, l])
+                r = Z[_z(ia, Q + k, l)] - Z[_z(ja, Q + k, l)] - (W[_a(ia, OFF + k, l)] - W[_a(ja, OFF + k, l)])
                 s += r * r
-            W[OBS, l] += w * s
+            W[_w(OBS, l)] += w * s
     for l in range(L):
         e0 = 0.0
         if prm.ref_mode != FORMATION_ONLY:
-            q1s, _, _ = _ref3(W, R, l)
-            e0 = vec3.norm(vec3.sub((Z[0, Q, l], Z[0, Q + 1, l], 0.0), q1s))  # ‖q₁ − q₁*‖
-        out.P[b0 + l] = W[OBS, l]
+            q1s, _, _ = _ref3(W, l)
+            e0 = vec3.norm(vec3.sub((Z[_z(0, Q, l)], Z[_z(0, Q + 1, l)], 0.0), q1s))  # ‖q₁ − q₁*‖
+        out.P[b0 + l] = W[_w(OBS, l)]
         out.eps0[b0 + l] = e0
     ke = ks * kp * kp + kg * kp + kg / b
     aM2 = alpha_M * alpha_M
     for i in range(N):
-        _gradient_sums(Z, W, L, i, nbr_ptr, nbr_idx, nbr_w, k0, rows)
+        _gradient_sums(Z, W, i, nbr_ptr, nbr_idx, nbr_w, k0)
         # Σ_j k_ji (‖q̂̇_j‖ + η₂)² in CSR order
-        for l in range(L):
-            W[SK, l] = 0.0
+        for l in range(LANES):
+            W[_w(SK, l)] = 0.0
         for e_ in range(nbr_ptr[i], nbr_ptr[i + 1]):
             j = nbr_idx[e_]
             w = nbr_w[e_]
-            for l in range(L):
-                av = vec3.norm((Z[j, QHD, l], Z[j, QHD + 1, l], 0.0)) + eta2
-                W[SK, l] += w * av * av
+            for l in range(LANES):
+                av = vec3.norm((Z[_z(j, QHD, l)], Z[_z(j, QHD + 1, l)], 0.0)) + eta2
+                W[_w(SK, l)] += w * av * av
         for l in range(L):
-            qi, qdi, qs, qsd, qsdd, gb, sb, pb, pbd = _agent_terms(Z, W, i, l, k0, kp, rows)
+            qi, qdi, qs, qsd, qsdd, gb, sb, pb, pbd = _agent_terms(Z, W, i, l, k0, kp)
             bb = b0 + l
             out.gbar[bb, i, 0] = gb[0]
             out.gbar[bb, i, 1] = gb[1]
             out.sbar[bb, i, 0] = sb[0]
             out.sbar[bb, i, 1] = sb[1]
-            ee = vec3.sub((Z[i, QH, l], Z[i, QH + 1, l], 0.0), qi)  # e_i^i = q̂_i − q_i
-            qhdi = (Z[i, QHD, l], Z[i, QHD + 1, l], 0.0)
+            ee = vec3.sub((Z[_z(i, QH, l)], Z[_z(i, QH + 1, l)], 0.0), qi)  # e_i^i = q̂_i − q_i
+            qhdi = (Z[_z(i, QHD, l)], Z[_z(i, QHD + 1, l)], 0.0)
             ed = vec3.sub(qhdi, qdi)
             e2 = vec3.dot(ee, ee)
             dv = vec3.sub(qdi, qsd)
-            sk = W[SK, l]
+            sk = W[_w(SK, l)]
             # w = ‖ |Y_i| Δθ_i,max ‖, Y_i = [p̄̇, ‖q̇‖ p̄] (eq. 30)
             nv = vec3.norm(qdi)
-            th0 = Z[i, TH, l]
-            th1 = Z[i, TH + 1, l]
+            th0 = Z[_z(i, TH, l)]
+            th1 = Z[_z(i, TH + 1, l)]
             u1 = abs(th0 - tmin[0])
             u2 = abs(th0 - tmax[0])
             m0 = u1 if u1 > u2 else u2
@@ -396,11 +406,10 @@ def _observe(Z, W, L, t, b0, q1s0, graph, tmin, tmax, prm, rows, out):
 
 @njit(cache=True, _nrt=False, error_model="numpy")
 def _chunk_slot(b0, L, w, ep, broadcast, dist, msn, graph, prm, scr, out):
-    """One slot of episodes b0 … b0 + L − 1 (L ≤ LANES) on thread w: kernels._episode_slot, lanes innermost."""
+    """One slot of episodes b0 … b0 + L − 1 (L ≤ LANES) on thread w: kernels._episode_slot, lanes innermost.
+    Lanes past L (the last chunk's padding) compute lane 0's episode again and are never written back."""
     X = ep.X
     N = X.shape[1]
-    rows = _rows(N)
-    OFF, TT, THM, D, Q0, _, _, _, _ = rows
     slot = ep.slots[b0]  # one clock (qualifies)
     t0 = slot * prm.dt
     t1 = (slot + 1) * prm.dt
@@ -430,88 +439,81 @@ def _chunk_slot(b0, L, w, ep, broadcast, dist, msn, graph, prm, scr, out):
                     Xb[i, QH + k] = Xb[i, k]
                 for k in range(p):
                     thm[i, k] = Xb[i, TH + k]
+    for l in range(LANES):
+        b = b0 + l if l < L else b0
+        Xb = X[b]
+        thm = ep.theta_msg[b]
         d_b = dist.d[b, dist.pos[b]]
-        dist.pos[b] += dist.stride
         for i in range(N):
             for k in range(S):
-                Z[i, k, l] = Xb[i, k]
+                Z[_z(i, k, l)] = Xb[i, k]
             for k in range(2):
-                W[OFF + 2 * i + k, l] = msn.offsets[b, i, k]
-                W[TT + 2 * i + k, l] = msn.theta_true[b, i, k]
-                W[THM + 2 * i + k, l] = thm[i, k]
-                W[D + 2 * i + k, l] = d_b[i, k]
-        W[Q0, l] = ep.q1s0[b, 0]
-        W[Q0 + 1, l] = ep.q1s0[b, 1]
+                W[_a(i, OFF + k, l)] = msn.offsets[b, i, k]
+                W[_a(i, D + k, l)] = d_b[i, k]
+            W[_a(i, TT, l)] = 1.0 / msn.theta_true[b, i, 0]
+            W[_a(i, TT + 1, l)] = msn.theta_true[b, i, 1]
+            W[_a(i, THM, l)] = 1.0 / thm[i, 0]
+            W[_a(i, THM + 1, l)] = thm[i, 1]
+        W[_w(Q0, l)] = ep.q1s0[b, 0]
+        W[_w(Q0 + 1, l)] = ep.q1s0[b, 1]
         bad[l] = False
-    for i in range(N):
-        for k in range(S):
-            for l in range(L):
-                x0[i, k, l] = Z[i, k, l]
+    for l in range(L):
+        dist.pos[b0 + l] += dist.stride
+    F = N * S * LANES
+    for f in range(F):
+        x0[f] = Z[f]
     h = (t1 - t0) / prm.substeps
-    q1s0 = ep.q1s0
     nbr_ptr, nbr_idx, nbr_w = graph.nbr_ptr, graph.nbr_idx, graph.nbr_w
     for s_ in range(prm.substeps):
         t = t0 + s_ * h
-        _rhs(Z, k1, W, L, t, b0, q1s0, nbr_ptr, nbr_idx, nbr_w, prm, rows)
-        for i in range(N):
-            for k in range(S):
-                for l in range(L):
-                    xt[i, k, l] = Z[i, k, l] + 0.5 * h * k1[i, k, l]
-        _rhs(xt, k2, W, L, t + 0.5 * h, b0, q1s0, nbr_ptr, nbr_idx, nbr_w, prm, rows)
-        for i in range(N):
-            for k in range(S):
-                for l in range(L):
-                    xt[i, k, l] = Z[i, k, l] + 0.5 * h * k2[i, k, l]
-        _rhs(xt, k3, W, L, t + 0.5 * h, b0, q1s0, nbr_ptr, nbr_idx, nbr_w, prm, rows)
-        for i in range(N):
-            for k in range(S):
-                for l in range(L):
-                    xt[i, k, l] = Z[i, k, l] + h * k3[i, k, l]
-        _rhs(xt, k4, W, L, t + h, b0, q1s0, nbr_ptr, nbr_idx, nbr_w, prm, rows)
-        for i in range(N):
-            for k in range(S):
-                for l in range(L):
-                    Z[i, k, l] += h / 6.0 * (k1[i, k, l] + 2.0 * k2[i, k, l] + 2.0 * k3[i, k, l] + k4[i, k, l])
+        _rhs(Z, k1, W, N, t, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm)
+        for f in range(F):
+            xt[f] = Z[f] + 0.5 * h * k1[f]
+        _rhs(xt, k2, W, N, t + 0.5 * h, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm)
+        for f in range(F):
+            xt[f] = Z[f] + 0.5 * h * k2[f]
+        _rhs(xt, k3, W, N, t + 0.5 * h, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm)
+        for f in range(F):
+            xt[f] = Z[f] + h * k3[f]
+        _rhs(xt, k4, W, N, t + h, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm)
+        for f in range(F):
+            Z[f] += h / 6.0 * (k1[f] + 2.0 * k2[f] + 2.0 * k3[f] + k4[f])
         if prm.projection:  # θ̄ kept in A4's box (D28): kernels._project_onto_box
             for i in range(N):
                 for m in range(p):
                     lo = msn.theta_min[m]
                     hi = msn.theta_max[m]
-                    for l in range(L):
-                        th = Z[i, TH + m, l]
+                    for l in range(LANES):
+                        th = Z[_z(i, TH + m, l)]
                         v = th
                         if th < lo:
                             v = lo
                         elif th > hi:
                             v = hi
-                        Z[i, TH + m, l] = v
-    any_bad = False
+                        Z[_z(i, TH + m, l)] = v
     for i in range(N):
         for k in range(S):
             for l in range(L):
-                if not (abs(Z[i, k, l]) <= prm.bound):  # also catches NaN
+                if not (abs(Z[_z(i, k, l)]) <= prm.bound):  # also catches NaN
                     bad[l] = True
     for l in range(L):
-        any_bad = any_bad or bad[l]
-    if any_bad:
-        for i in range(N):
-            for k in range(S):
-                for l in range(L):
-                    if bad[l]:
-                        Z[i, k, l] = x0[i, k, l]
+        if bad[l]:  # put back to x(t₀) (D21)
+            for i in range(N):
+                for k in range(S):
+                    Z[_z(i, k, l)] = x0[_z(i, k, l)]
     # the chunk's state back into the episodes' rows
     for l in range(L):
         Xb = X[b0 + l]
         for i in range(N):
             for k in range(S):
-                Xb[i, k] = Z[i, k, l]
-    _observe(Z, W, L, t1, b0, q1s0, graph, msn.theta_min, msn.theta_max, prm, rows, out)
+                Xb[i, k] = Z[_z(i, k, l)]
+    _observe(Z, W, N, L, t1, ep.q1s0, b0, graph, msn.theta_min, msn.theta_max, prm, out)
     for l in range(L):
         b = b0 + l
-        if bad[l]:  # restored to x(t₀) (D21): its outputs at t₀, by the present kernel's own observation
+        if bad[l]:  # its outputs at t₀, by the present kernel's own observation
             out.diverged[b] = True
             agents = kn._episode_agents(msn, b)
-            kn._observe_episode(b, X[b], None, None, t0, q1s0, agents, graph, prm, scr.Y[w], out, DI)
+            kn._observe_episode(b, X[b], None, None, t0, ep.q1s0, agents, graph, prm, scr.Y[w], out, DI)
         sides = out.sides[b]
         for i in range(N):
             out.ctc[b, i] = (not bad[l]) and (sides[i, LHS1] <= sides[i, RHS1] or sides[i, LHS2] >= sides[i, RHS2])
