@@ -29,6 +29,7 @@ present kernel.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -36,7 +37,7 @@ import numpy as np
 from numba import config, get_thread_id, njit, prange
 
 from etc_marl.core import kernels as kn
-from etc_marl.core import vec3
+from etc_marl.core import threads, vec3
 from etc_marl.core.estimators import ACCURATE
 from etc_marl.core.formation import Graphs, episode_graph
 from etc_marl.core.kernel_args import Episodes, Missions, Outputs, Params, Perturbations
@@ -560,3 +561,18 @@ def slot_parallel(episodes, broadcast, active, perturbations, missions, graphs, 
         b0 = c * LANES
         _chunk_slot(b0, min(LANES, B - b0), get_thread_id(), ep, broadcast, dist, msn, graph, prm, scr, out)
     return True
+
+
+#: From this many episodes on a DI batch tries the SoA slot (a smaller one would be mostly padding lanes).
+SOA_MIN_B = LANES
+
+
+def slot_kernel(model: int, num_episodes: int, parallel: bool):
+    """The SoA entry point a batch of ``num_episodes`` episodes of model id ``model`` tries each slot (D59), called
+    as :func:`slot_serial` (the threaded one through etc_marl.core.threads); None when it never applies (not the
+    double integrator, or fewer than :data:`SOA_MIN_B` episodes)."""
+    if model != DI or num_episodes < SOA_MIN_B:
+        return None
+    if parallel:
+        return functools.partial(threads.run_threaded, slot_parallel)
+    return slot_serial

@@ -66,6 +66,7 @@ import numpy as np
 from etc_marl.core import channel as ch
 from etc_marl.core import disturbances, layout, threads
 from etc_marl.core import kernels as kn
+from etc_marl.core import kernels_soa as soa
 from etc_marl.core.estimators import ESTIMATOR_ID
 from etc_marl.core.formation import Graph, Graphs
 from etc_marl.core.kernel_args import Edges, Episodes, Missions, Outputs, Params, Perturbations
@@ -271,6 +272,9 @@ class BatchSimulator:
             if self.parallel
             else kn.for_model(kn.slot_serial, model_id)
         )
+        # episodes innermost (D59): the double integrator's SoA slot for the batches that qualify (kernels_soa)
+        self._soa = soa.slot_kernel(model_id, B, self.parallel)
+        self._soa_scratch = tuple(soa.empty_scratch(N)) if self._soa is not None else ()
         self.dt = sc.dt
         # each agent's D_max [B, N]: the episode's level (the scenario's unless reset(dmax=...) gives another, e.g.
         # domain randomisation) times its scenario's per-agent factors perturbation.levels [B, N]; each episode's
@@ -843,7 +847,29 @@ class BatchSimulator:
             perturbations = self._k_unperturbed
         if self._per_edge:
             self._route(bc, active)
-        self._kernel(
+        if not self._soa_slot(bc, active, perturbations):
+            self._kernel(
+                self._k_episodes,
+                bc,
+                active,
+                perturbations,
+                self._k_missions,
+                self._k_graphs,
+                self._k_params,
+                self._k_scratch,
+                self._k_outputs,
+                *((self._k_edges,) if self._per_edge else ()),  # the *_edges entry points take the Edges last
+            )
+        return StepResult(
+            float(self.slots.max() * self.dt), self.P, self.eps0, self.delivered.sum(axis=1), self.diverged
+        )
+
+    def _soa_slot(self, bc: np.ndarray, active: np.ndarray, perturbations: tuple) -> bool:
+        """Run the slot with the episodes innermost (D59) if the batch qualifies: the DI, shared estimates, every
+        episode active, none diverged, one clock, one graph (kernels_soa checks the last four); False: not run."""
+        if self._soa is None or self._per_edge:
+            return False
+        return self._soa(
             self._k_episodes,
             bc,
             active,
@@ -851,12 +877,8 @@ class BatchSimulator:
             self._k_missions,
             self._k_graphs,
             self._k_params,
-            self._k_scratch,
+            self._soa_scratch,
             self._k_outputs,
-            *((self._k_edges,) if self._per_edge else ()),  # the *_edges entry points take the Edges last
-        )
-        return StepResult(
-            float(self.slots.max() * self.dt), self.P, self.eps0, self.delivered.sum(axis=1), self.diverged
         )
 
     def _route(self, bc: np.ndarray, active: np.ndarray) -> None:
