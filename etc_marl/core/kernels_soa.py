@@ -110,9 +110,11 @@ def _a(i, c, l):
 
 
 @njit(cache=True, _nrt=False)
-def qualifies(ep, active, out, graphs):
+def qualifies(ep, active, out, graphs, prm):
     """Whether the batch's episodes share the slot path (module docstring): all active, none diverged, one
-    clock, episode 0's graph."""
+    clock, episode 0's graph; and d in the earth frame (the only one a DI scenario has)."""
+    if prm.body_frame:
+        return False
     B = ep.X.shape[0]
     s0 = ep.slots[0]
     E = graphs.num_edges[0]
@@ -250,7 +252,6 @@ def _rhs(Z, dZ, W, N, t, q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm):
     """dZ = dX/dt of the chunk's lanes at time t (kernels._rhs for the double integrator, shared estimates):
     the closed loop (eqs. (1), (19), (20)) and the estimators (eq. (21) or D10's constant one)."""
     kp, kg, ks, k0, gamma = prm.kp, prm.kg, prm.ks, prm.k0, prm.gamma
-    body = prm.body_frame
     accurate = prm.estimator == ACCURATE
     _reference_lanes(prm, t, q1s0, b0, L, W)
     for i in range(N):
@@ -261,11 +262,7 @@ def _rhs(Z, dZ, W, N, t, q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm):
             nv = vec3.norm(qdi)
             y_theta = vec3.add(vec3.scale(Z[_z(i, TH, l)], pbd), vec3.scale(Z[_z(i, TH + 1, l)] * nv, pb))
             tau = vec3.sub(vec3.scale(-1.0, vec3.axpy(ks, sb, vec3.scale(kg, gb))), y_theta)
-            d = (W[_a(i, D, l)], W[_a(i, D + 1, l)], 0.0)
-            if body:  # d in the body frame: J(ψ) with ψ = 0 for the DI, as the present kernel computes it
-                c = math.cos(qi[2])
-                s = math.sin(qi[2])
-                d = (c * d[0] - s * d[1], s * d[0] + c * d[1], d[2])
+            d = (W[_a(i, D, l)], W[_a(i, D + 1, l)], 0.0)  # earth frame (the DI has no body frame: qualifies)
             # M(q) q̈ = τ + d − C(q, q̇) q̇ with the true θ (eq. 1)
             rhs = vec3.sub(vec3.add(tau, d), vec3.scale(W[_a(i, TT + 1, l)] * nv, qdi))
             acc = vec3.scale(W[_a(i, TT, l)], rhs)  # the row holds 1.0/θ₁
@@ -533,7 +530,7 @@ def slot_serial(episodes, broadcast, active, perturbations, missions, graphs, pa
     prm = Params(*params)
     scr = SoAScratch(*scratch)
     out = Outputs(*outputs)
-    if not qualifies(ep, active, out, grs):
+    if not qualifies(ep, active, out, grs, prm):
         return False
     graph = episode_graph(grs, 0)
     B = ep.X.shape[0]
@@ -553,7 +550,7 @@ def slot_parallel(episodes, broadcast, active, perturbations, missions, graphs, 
     prm = Params(*params)
     scr = SoAScratch(*scratch)
     out = Outputs(*outputs)
-    if not qualifies(ep, active, out, grs):
+    if not qualifies(ep, active, out, grs, prm):
         return False
     graph = episode_graph(grs, 0)
     B = ep.X.shape[0]
