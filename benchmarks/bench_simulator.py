@@ -16,6 +16,10 @@ path's numbers at the per-edge cost), 10 % Bernoulli loss and a 2-slot delay, ag
 configuration in turn, twice (``--only channel``). Target (issue 13): per-edge at most 2× the per-agent cost
 per agent-slot.
 
+Episodes innermost (D59, ``--only soa``): the SoA slot of ``etc_marl.core.kernels_soa`` against the present kernel
+on the same batches (di-formation, both estimators, B = 256, 1024, 4096, serial and threaded), alternately, with
+the ratio of the same run.
+
 Targets (issue 2): DI, accurate estimator, B = 4096: ≥ 5 M agent-slots/s; B = 1: ≥ 20 000 episode-slots/s.
 Scenario families: a mixed batch costs at most 10 % more per agent-slot than a single-scenario batch.
 """
@@ -36,11 +40,21 @@ from etc_marl.scenario.families import family
 from etc_marl.scenario.family import Family
 
 
-def measure(scenario, B: int | None, min_seconds: float, per_edge: bool | None = None) -> dict:
+def measure(
+    scenario,
+    B: int | None,
+    min_seconds: float,
+    per_edge: bool | None = None,
+    parallel: bool | None = None,
+    soa: bool = True,
+) -> dict:
     """Run whole batches (reset, then Theorem 1's trigger to every episode's end) for at least min_seconds.
 
-    ``scenario``: one scenario (B episodes of it) or a list of scenarios (one episode each, B None)."""
-    sim = BatchSimulator(scenario, B, per_edge=per_edge)
+    ``scenario``: one scenario (B episodes of it) or a list of scenarios (one episode each, B None). ``soa``
+    False: the present kernel even where the SoA slot (kernels_soa, D59) would run."""
+    sim = BatchSimulator(scenario, B, per_edge=per_edge, parallel=parallel)
+    if not soa:
+        sim._soa = None  # the simulator's switch to the SoA slot (None: never tried)
     sim.reset(seed=0)
     sim.step(sim.trigger())  # compile / warm up
     episode_slots = 0  # slots of running episodes only
@@ -182,11 +196,43 @@ def channel_rows(min_s: float, repeats: int) -> list[dict]:
     return rows
 
 
+def soa_rows(min_s: float, repeats: int) -> list[dict]:
+    """The SoA slot (episodes innermost, kernels_soa, D59) against the present kernel on the same batches, DI
+    di-formation with both estimators at B = 256, 1024, 4096, serial and threaded, alternately ``repeats`` times."""
+    rows = []
+    for est in ("accurate", "constant"):
+        sc = preset("di-formation").replace(estimator=est)
+        for parallel in (False, True):
+            for B in (256, 1024, 4096):
+                got: dict[bool, list[dict]] = {False: [], True: []}
+                for _ in range(repeats):
+                    for use in (False, True):
+                        got[use].append(measure(sc, B, min_s, parallel=parallel, soa=use))
+                mean = {use: float(np.mean([r["agent_slots_per_s"] for r in rs])) for use, rs in got.items()}
+                cpu = {use: float(np.mean([r["cpu_us_per_agent_slot"] for r in rs])) for use, rs in got.items()}
+                rows.append(
+                    dict(
+                        B=B,
+                        model="DI",
+                        estimator=est,
+                        parallel=parallel,
+                        present_agent_slots_per_s=mean[False],
+                        soa_agent_slots_per_s=mean[True],
+                        present_cpu_us_per_agent_slot=cpu[False],
+                        soa_cpu_us_per_agent_slot=cpu[True],
+                        ratio=mean[True] / mean[False],
+                        cpu_ratio=cpu[False] / cpu[True],
+                        runs=[[r["agent_slots_per_s"] for r in got[u]] for u in (False, True)],
+                    )
+                )
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter runs")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
-    ap.add_argument("--only", choices=("presets", "family", "channel"), help="run one of the parts")
+    ap.add_argument("--only", choices=("presets", "family", "channel", "soa"), help="run one of the parts")
     ap.add_argument(
         "--families",
         default=",".join(FAMILY_PRESETS),
@@ -208,6 +254,18 @@ def main() -> None:
                         f"agent-slots/s {r['agent_slots_per_s']:>12,.0f}",
                         flush=True,
                     )
+    if args.only in (None, "soa"):
+        srows = soa_rows(min_s, 1 if args.quick else 2)
+        for r in srows if not args.json else ():
+            kind = "threaded" if r["parallel"] else "serial  "
+            print(
+                f"DI {r['estimator']:9s} B={r['B']:5d} {kind} agent-slots/s present "
+                f"{r['present_agent_slots_per_s']:>12,.0f}  SoA {r['soa_agent_slots_per_s']:>12,.0f}  "
+                f"({r['ratio']:.2f}×; CPU µs/agent-slot {r['present_cpu_us_per_agent_slot']:.3f} → "
+                f"{r['soa_cpu_us_per_agent_slot']:.3f}, {r['cpu_ratio']:.2f}×)",
+                flush=True,
+            )
+        rows += srows
     if args.only in (None, "channel"):
         chan = channel_rows(min_s, 1 if args.quick else 2)
         for r in chan if not args.json else ():
