@@ -100,8 +100,8 @@ def _di(name="di-formation", **changes):
 
 @pytest.mark.parametrize("estimator", ["accurate", "constant"])
 def test_formation_theorem1(estimator):
-    # 37 = one full chunk and a chunk of 5 (the padding lanes must never leak into the episodes)
-    ref, fast = _pair(_di(estimator=estimator), 37)
+    # one full chunk and a chunk of 6 (the padding lanes must never leak into the episodes)
+    ref, fast = _pair(_di(estimator=estimator), soa.LANES + 6)
     n = _run(ref, fast, _theorem1)
     assert fast._soa.ran == n + 1 and n > 100
 
@@ -157,7 +157,7 @@ def test_per_episode_missions_manoeuvres_and_processes():
 
 def test_unperturbed():
     sc = _di(estimator="accurate", perturbation=dataclasses.replace(preset("di-formation").perturbation, dmax=0.0))
-    ref, fast = _pair(sc, 32)
+    ref, fast = _pair(sc, soa.SOA_MIN_B)
     n = _run(ref, fast, _random(2), slots=60)
     assert fast._soa.ran == n + 1
 

@@ -2,11 +2,14 @@
 
 :mod:`etc_marl.core.kernels` steps one episode at a time with its per-agent formulas on 3-tuples: scalar code,
 ≈ 120 cycles per agent and right-hand-side evaluation (docs/PERFORMANCE.md). Here the same formulas run on
-chunks of up to :data:`LANES` episodes ("lanes") held as ``Z[N, S, L]`` — agent, state column (the
+chunks of :data:`LANES` episodes ("lanes") held as ``Z[N, S, LANES]`` (flattened) — agent, state column (the
 :mod:`etc_marl.core.layout` columns), then the episode — and every per-agent formula is one loop over the lanes,
-which LLVM's loop vectoriser turns into SIMD code (AVX-512 / AVX2 on doubles). Episodes innermost, not
-``[S, N, L]``: the loop over agent i's neighbours j reads rows j of the same columns as row i, so one agent's
-columns stay together (a 12 × L block, 3 KB at L = 32) and the lane loop's loads are unit-stride.
+which LLVM's loop vectoriser turns into SIMD code (4 doubles per ymm register with numba's default tuning of
+this CPU). Agent-major ``[N, S, L]`` rather than ``[S, N, L]``: one agent's twelve columns are one block
+(6 KB at L = 64) that its formulas read together. The lane axis has a compile-time length and the indices are
+unsigned (:func:`_z`): LLVM then knows every offset between two rows and checks aliasing once per array, where
+with run-time strides it emitted hundreds of run-time checks per loop and gained nothing. A chunk past the
+batch's end (B not a multiple of LANES) fills its padding lanes with its first episode and never writes them back.
 
 Bit for bit: the lanes do the present kernel's arithmetic, operation for operation and in its order (the same
 expressions on 3-tuples with a zero third component, the sums over neighbours in CSR order, nothing summed
@@ -47,7 +50,7 @@ from etc_marl.models import DI
 
 #: Episodes per chunk: the lane axis of the scratch, a compile-time constant so that LLVM knows every offset
 #: between two rows of a chunk and checks aliasing once per array, not once per access.
-LANES = 32
+LANES = 64
 #: The double integrator's sizes and state columns (etc_marl.core.layout with n = p = 2).
 n, p, S = 2, 2, 12
 Q, QD, TH, QH, QHD, THH = 0, 2, 4, 6, 8, 10
@@ -560,8 +563,9 @@ def slot_parallel(episodes, broadcast, active, perturbations, missions, graphs, 
     return True
 
 
-#: From this many episodes on a DI batch tries the SoA slot (a smaller one would be mostly padding lanes).
-SOA_MIN_B = LANES
+#: From this many episodes on a DI batch tries the SoA slot: half a chunk, whose padding lanes cost about what the
+#: vector lanes save (measured, docs/PERFORMANCE.md); a smaller batch would be mostly padding.
+SOA_MIN_B = LANES // 2
 
 
 def slot_kernel(model: int, num_episodes: int, parallel: bool):
