@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import stats
+from scipy.special import stdtrit
 
 from etc_marl.analysis.episodes import run_episodes
 from etc_marl.analysis.metrics import EpisodeRecord
@@ -129,6 +129,13 @@ def _mean_over(x: np.ndarray, ok: np.ndarray) -> np.ndarray:
     return x[:, ok].mean(axis=1)
 
 
+def t_quantile(q: float, df: int) -> float:
+    """Student's t quantile: ``scipy.stats.t.ppf(q, df)`` to the bit (its ppf is ``stdtrit(df, q)`` times the
+    scale 1 plus the loc 0), without importing ``scipy.stats`` (≈ 1–3 s, most of the family comparison's
+    imports; scipy.special alone is a third of it)."""
+    return float(stdtrit(df, q))
+
+
 def summarize(records: list[EpisodeRecord], policy: str, knob: float | None, scenario: str) -> Summary:
     """Means and 95 % t-intervals over the records that did not diverge (NaN when fewer than 1 / 2)."""
     ok = [r for r in records if not r.diverged]
@@ -137,7 +144,7 @@ def summarize(records: list[EpisodeRecord], policy: str, knob: float | None, sce
     for k in METRIC_KEYS:
         x = np.array([getattr(r, k) for r in ok], dtype=np.float64)
         mean[k] = float(x.mean()) if n else math.nan
-        ci[k] = float(stats.t.ppf(0.975, n - 1) * x.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
+        ci[k] = float(t_quantile(0.975, n - 1) * x.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
     return Summary(policy, knob, scenario, len(records), mean, ci, len(records) - n, list(records))
 
 

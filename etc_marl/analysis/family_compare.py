@@ -58,7 +58,6 @@ from pathlib import Path
 from typing import TextIO
 
 import numpy as np
-from scipy import stats
 
 from etc_marl.analysis.compare import (
     POLICY_NAMES,
@@ -73,7 +72,7 @@ from etc_marl.analysis.compare import (
     open_points,
     row_start,
 )
-from etc_marl.analysis.evaluation import Summary, summarize
+from etc_marl.analysis.evaluation import Summary, summarize, t_quantile
 from etc_marl.analysis.metrics import EpisodeRecord
 from etc_marl.baselines import Always, Never, Periodic, RandomRate, RelativeThreshold
 from etc_marl.baselines.base import Policy
@@ -351,7 +350,7 @@ def log_ratio_stats(x: np.ndarray, ref: np.ndarray, ok: np.ndarray) -> dict:
     if n == 0:
         return {"gmean": math.nan, "lo": math.nan, "hi": math.nan, "n": 0}
     m = float(lr.mean())
-    half = float(stats.t.ppf(0.975, n - 1) * lr.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
+    half = float(t_quantile(0.975, n - 1) * lr.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
     return {"gmean": math.exp(m), "lo": math.exp(m - half), "hi": math.exp(m + half), "n": n}
 
 

@@ -887,12 +887,20 @@ class BatchSimulator:
             *((self._k_edges,) if self._per_edge else ()),  # the *_edges entry points take the Edges last
         )
         args = (self._k_episodes, bc, active, *tail)
-        kernel(*args)
         self._bound = None
         overloads = getattr(kernel, "overloads", None)  # a numba dispatcher (the threaded kernel is a partial)
         if overloads is None or not (bc.flags.carray and active.flags.carray):
+            kernel(*args)
             return
-        compiled = overloads.get(tuple(kernel.typeof_pyval(a) for a in args))
+        # the types once: a family comparison builds a simulator per batch (714 for 20 draws), and typing the
+        # ~60 arrays is most of a bind; the dispatcher (which types them again) runs only to compile
+        sig = tuple(kernel.typeof_pyval(a) for a in args)
+        compiled = overloads.get(sig)
+        if compiled is None:
+            kernel(*args)
+            compiled = overloads.get(sig)
+        else:
+            compiled.entry_point(*args)
         if compiled is not None:
             self._bound = (kernel, perturbations, compiled.entry_point, tail)
 
