@@ -66,6 +66,7 @@ import numpy as np
 from etc_marl.core import channel as ch
 from etc_marl.core import disturbances, layout, threads
 from etc_marl.core import kernels as kn
+from etc_marl.core import kernels_soa as soa
 from etc_marl.core.estimators import ESTIMATOR_ID
 from etc_marl.core.formation import Graph, Graphs
 from etc_marl.core.kernel_args import Edges, Episodes, Missions, Outputs, Params, Perturbations
@@ -272,6 +273,9 @@ class BatchSimulator:
             if self.parallel
             else kn.for_model(kn.slot_serial, model_id)
         )
+        # episodes innermost (D59): the double integrator's SoA slot for the batches that qualify (kernels_soa)
+        self._soa = soa.slot_kernel(model_id, B, self.parallel)
+        self._soa_scratch = tuple(soa.empty_scratch(N)) if self._soa is not None else ()
         self.dt = sc.dt
         # each agent's D_max [B, N]: the episode's level (the scenario's unless reset(dmax=...) gives another, e.g.
         # domain randomisation) times its scenario's per-agent factors perturbation.levels [B, N]; each episode's
@@ -859,15 +863,33 @@ class BatchSimulator:
             perturbations = self._k_unperturbed
         if self._per_edge:
             self._route(bc, active)
-        bound = self._bound
-        if bound is not None and bound[0] is self._kernel and bound[1] is perturbations and bc.flags.carray:
-            bound[2](self._k_episodes, bc, active, *bound[3])
-        else:
-            self._bind(bc, active, perturbations)
+        if not self._soa_slot(bc, active, perturbations):  # episodes innermost (D59), when the batch qualifies
+            bound = self._bound
+            if bound is not None and bound[0] is self._kernel and bound[1] is perturbations and bc.flags.carray:
+                bound[2](self._k_episodes, bc, active, *bound[3])
+            else:
+                self._bind(bc, active, perturbations)
         slots = self.slots
         # t from the clock of the latest episode; messages [B] sent per episode (a fresh array: the caller's)
         last = slots[0] if self.B == 1 else np.maximum.reduce(slots)
         return StepResult(float(last * self.dt), self.P, self.eps0, np.add.reduce(self.delivered, 1), self.diverged)
+
+    def _soa_slot(self, bc: np.ndarray, active: np.ndarray, perturbations: tuple) -> bool:
+        """Run the slot with the episodes innermost (D59) if the batch qualifies: the DI, shared estimates, every
+        episode active, none diverged, one clock, one graph (kernels_soa checks the last four); False: not run."""
+        if self._soa is None or self._per_edge:
+            return False
+        return self._soa(
+            self._k_episodes,
+            bc,
+            active,
+            perturbations,
+            self._k_missions,
+            self._k_graphs,
+            self._k_params,
+            self._soa_scratch,
+            self._k_outputs,
+        )
 
     def _bind(self, bc: np.ndarray, active: np.ndarray, perturbations: tuple) -> None:
         """Run the slot through numba's dispatcher (which compiles on first use) and keep the compiled function
