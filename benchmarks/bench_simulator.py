@@ -17,7 +17,7 @@ path's numbers at the per-edge cost), 10 % Bernoulli loss and a 2-slot delay, ag
 configuration in turn, twice (``--only channel``), with the machine's load average beside each row. Target
 (issue 13): per-edge at most 2× the per-agent cost per agent-slot (CPU time, so the threaded kernel's waits count).
 
-Episodes innermost (D59, ``--only soa``): the SoA slot of ``etc_marl.core.kernels_soa`` against the present kernel
+Episodes innermost (D56, ``--only soa``): the SoA slot of ``etc_marl.core.kernels_soa`` against the present kernel
 on the same batches (di-formation, both estimators, B = 256, 1024, 4096, serial and threaded), alternately, with
 the ratio of the same run.
 
@@ -52,7 +52,7 @@ def measure(
     """Run whole batches (reset, then Theorem 1's trigger to every episode's end) for at least min_seconds.
 
     ``scenario``: one scenario (B episodes of it) or a list of scenarios (one episode each, B None). ``soa``
-    False: the present kernel even where the SoA slot (kernels_soa, D59) would run."""
+    False: the present kernel even where the SoA slot (kernels_soa, D56) would run."""
     sim = BatchSimulator(scenario, B, per_edge=per_edge, parallel=parallel)
     if not soa:
         sim._soa = None  # the simulator's switch to the SoA slot (None: never tried)
@@ -224,7 +224,7 @@ def channel_rows(min_s: float, repeats: int) -> list[dict]:
 
 
 def soa_rows(min_s: float, repeats: int) -> list[dict]:
-    """The SoA slot (episodes innermost, kernels_soa, D59) against the present kernel on the same batches, DI
+    """The SoA slot (episodes innermost, kernels_soa, D56) against the present kernel on the same batches, DI
     di-formation with both estimators at B = 256, 1024, 4096, serial and threaded, alternately ``repeats`` times."""
     rows = []
     for est in ("accurate", "constant"):

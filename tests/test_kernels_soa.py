@@ -1,8 +1,8 @@
-"""The double integrator's slot with the episodes innermost (etc_marl.core.kernels_soa, D59) against the present
+"""The double integrator's slot with the episodes innermost (etc_marl.core.kernels_soa, D56) against the present
 kernel (kernels.slot_serial_di / slot_parallel_di), bit for bit, through BatchSimulator.
 
 Each case runs two simulators of the same batch and seed side by side: one whose SoA slot is switched off (the
-present kernel, as before D59) and one that dispatches to it; every slot both get the same decisions and must
+present kernel, as before D56) and one that dispatches to it; every slot both get the same decisions and must
 produce the same bits in every state and output array. A counter on the SoA entry point checks that the SoA slot
 did run (a test whose fast path silently fell back would compare the present kernel with itself).
 """

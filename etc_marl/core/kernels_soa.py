@@ -1,4 +1,4 @@
-"""The double integrator's slot with the episodes innermost (structure of arrays), for batches that allow it (D59).
+"""The double integrator's slot with the episodes innermost (structure of arrays), for batches that allow it (D56).
 
 :mod:`etc_marl.core.kernels` steps one episode at a time with its per-agent formulas on 3-tuples: scalar code,
 ≈ 120 cycles per agent and right-hand-side evaluation (docs/PERFORMANCE.md). Here the same formulas run on
@@ -20,7 +20,7 @@ the manoeuvres' per-episode references lane by lane with :func:`etc_marl.core.re
 ``error_model="numpy"``: a division by zero gives ±inf where the present kernel raises ZeroDivisionError
 (a zero mass: not a state the simulator reaches) — the check would stop the vectoriser.
 
-When (D59): :func:`slot_serial` / :func:`slot_parallel` first check that the batch qualifies — every episode
+When (D56): :func:`slot_serial` / :func:`slot_parallel` first check that the batch qualifies — every episode
 active, none diverged, all at the same slot, all with episode 0's graph (K, hence α_M) — and return False
 without touching anything when it does not, for the caller to run the present kernel. The model must be the
 double integrator and the estimates the shared ones (no per-edge estimates, D38): the caller checks those.
@@ -569,7 +569,7 @@ SOA_MIN_B = LANES // 2
 
 
 def slot_kernel(model: int, num_episodes: int, parallel: bool):
-    """The SoA entry point a batch of ``num_episodes`` episodes of model id ``model`` tries each slot (D59), called
+    """The SoA entry point a batch of ``num_episodes`` episodes of model id ``model`` tries each slot (D56), called
     as :func:`slot_serial` (the threaded one through etc_marl.core.threads); None when it never applies (not the
     double integrator, or fewer than :data:`SOA_MIN_B` episodes)."""
     if model != DI or num_episodes < SOA_MIN_B:

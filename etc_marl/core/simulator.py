@@ -273,7 +273,7 @@ class BatchSimulator:
             if self.parallel
             else kn.for_model(kn.slot_serial, model_id)
         )
-        # episodes innermost (D59): the double integrator's SoA slot for the batches that qualify (kernels_soa)
+        # episodes innermost (D56): the double integrator's SoA slot for the batches that qualify (kernels_soa)
         self._soa = soa.slot_kernel(model_id, B, self.parallel)
         self._soa_scratch = tuple(soa.empty_scratch(N)) if self._soa is not None else ()
         self.dt = sc.dt
@@ -863,7 +863,7 @@ class BatchSimulator:
             perturbations = self._k_unperturbed
         if self._per_edge:
             self._route(bc, active)
-        if not self._soa_slot(bc, active, perturbations):  # episodes innermost (D59), when the batch qualifies
+        if not self._soa_slot(bc, active, perturbations):  # episodes innermost (D56), when the batch qualifies
             bound = self._bound
             if bound is not None and bound[0] is self._kernel and bound[1] is perturbations and bc.flags.carray:
                 bound[2](self._k_episodes, bc, active, *bound[3])
@@ -875,7 +875,7 @@ class BatchSimulator:
         return StepResult(float(last * self.dt), self.P, self.eps0, np.add.reduce(self.delivered, 1), self.diverged)
 
     def _soa_slot(self, bc: np.ndarray, active: np.ndarray, perturbations: tuple) -> bool:
-        """Run the slot with the episodes innermost (D59) if the batch qualifies: the DI, shared estimates, every
+        """Run the slot with the episodes innermost (D56) if the batch qualifies: the DI, shared estimates, every
         episode active, none diverged, one clock, one graph (kernels_soa checks the last four); False: not run."""
         if self._soa is None or self._per_edge:
             return False
