@@ -198,6 +198,25 @@ def _observe_episode(b, Xb, est, rows, t, q1s0, agents, graph, prm, Y, out, mode
 
 
 @njit(cache=True, _nrt=False)
+def deliver_messages(b, Xb, thm, broadcast, out, slot, QH, TH, p):
+    """Deliver episode b's messages of this slot: (q, q̇, θ̄) of each sender resets its estimate (eq. 22) and
+    θ̄ of its last message; counted in ``out``. The estimate block mirrors the own block, so the message is the
+    first QH = q_hat(n, p) columns; TH = theta_bar(n, p). Xb [N, S], thm [N, p] (episode b's rows). A call, not
+    inlined: numba's IR inlining (``inline="always"``) of this function lost the ``out.messages[b, i] += 1``
+    (measured: every message count 0, the states unchanged)."""
+    for i in range(Xb.shape[0]):
+        sent = broadcast[b, i]
+        out.delivered[b, i] = sent
+        if sent:
+            out.messages[b, i] += 1
+            out.last_broadcast[b, i] = slot
+            for k in range(QH):
+                Xb[i, QH + k] = Xb[i, k]
+            for k in range(p):
+                thm[i, k] = Xb[i, TH + k]
+
+
+@njit(cache=True, _nrt=False)
 def _episode_slot(b, w, ep, broadcast, dist, missions, graphs, prm, scratch, out, edges, model):
     """One slot of episode b, an active one, on thread w (module docstring); edges the Edges, or None on the
     shared path (every edges.* step then compiles to nothing); model the model id (as _rhs)."""
@@ -219,20 +238,9 @@ def _episode_slot(b, w, ep, broadcast, dist, missions, graphs, prm, scratch, out
     t1 = (slot + 1) * prm.dt
     Xb = X[b]
     thm = ep.theta_msg[b]
-    # deliver this slot's messages: (q, q̇, θ̄) of the sender resets its estimate (eq. 22);
-    # the estimate block mirrors the own block, so the message is the first q_hat(n, p) columns
     QH = layout.q_hat(n, p)
     TH = layout.theta_bar(n, p)
-    for i in range(N):
-        sent = broadcast[b, i]
-        out.delivered[b, i] = sent
-        if sent:
-            out.messages[b, i] += 1
-            out.last_broadcast[b, i] = slot
-            for k in range(QH):
-                Xb[i, QH + k] = Xb[i, k]
-            for k in range(p):
-                thm[i, k] = Xb[i, TH + k]
+    deliver_messages(b, Xb, thm, broadcast, out, slot, QH, TH, p)
     estages = scratch.edge_stages[w]
     canon = scratch.edge_canon[w]
     edge_ops.deliver(edges, b, Xb, thm, estages, canon, graph, QH, TH, p)  # which estimate each edge holds

@@ -428,18 +428,7 @@ def _chunk_slot(b0, L, w, ep, broadcast, dist, msn, graph, prm, scr, out):
     # θ̄, offsets, true θ, the slot's perturbation (held over the slot, D6)
     for l in range(L):
         b = b0 + l
-        Xb = X[b]
-        thm = ep.theta_msg[b]
-        for i in range(N):
-            sent = broadcast[b, i]
-            out.delivered[b, i] = sent
-            if sent:
-                out.messages[b, i] += 1
-                out.last_broadcast[b, i] = slot
-                for k in range(QH):
-                    Xb[i, QH + k] = Xb[i, k]
-                for k in range(p):
-                    thm[i, k] = Xb[i, TH + k]
+        kn.deliver_messages(b, X[b], ep.theta_msg[b], broadcast, out, slot, QH, TH, p)
     for l in range(LANES):
         b = b0 + l if l < L else b0
         Xb = X[b]
