@@ -290,7 +290,8 @@ def _run_batch(policy: Policy, scenarios: list[Scenario], seeds: list[int]) -> l
     sim.reset(seeds)
     P[0] = sim.P  # slot 0 belongs to reset (D8)
     eta = policy.action_mode == "eta"
-    observe = Observer(sim, norm)  # local_observations(sim, norm), its arguments gathered once
+    # local_observations(sim, norm), its arguments gathered once; layout 3 for a policy that reads it (D64)
+    observe = Observer(sim, norm, history=bool(getattr(policy, "history", False)))
     for k in range(1, P.shape[0]):
         act = np.asarray(policy(clip_observations(observe(), norm))).reshape(B, N)
         if eta:

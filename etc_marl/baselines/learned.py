@@ -61,14 +61,17 @@ class LearnedPolicy(BasePolicy):
             raise ValueError(f"policy sidecar {side}: missing field(s) {missing}, expected {list(SIDECAR_KEYS)}")
         if meta["format"] != FORMAT:
             raise ValueError(f"policy sidecar {side}: field 'format' is {meta['format']!r}, expected {FORMAT!r}")
-        # layout 1, or layout 2 = layout 1 + the channel's acknowledgements (D40)
-        if meta["obs_layout"] not in (layout(), layout(ack=True)):
+        # layout 1, layout 2 = layout 1 + the channel's acknowledgements (D40), or layout 3 = layout 1 + agent i's
+        # history (D64)
+        if meta["obs_layout"] not in (layout(), layout(ack=True), layout(history=True)):
             raise ValueError(
                 f"policy sidecar {side}: field 'obs_layout' is {meta['obs_layout']}, which does not "
                 f"match this version's observation layout {layout()} (or {layout(ack=True)} with channel "
-                "acknowledgements): retrain or export again"
+                f"acknowledgements, or {layout(history=True)} with the history fields): retrain or export again"
             )
         self.ack = meta["obs_layout"] == layout(ack=True)
+        #: reads layout 3 (D64): a driver builds its observation with the history fields (Observer(history=True))
+        self.history = meta["obs_layout"] == layout(history=True)
         self.obs_dim = int(meta["obs_layout"]["dim"])
         if meta["action_mode"] not in ("broadcast", "eta"):
             raise ValueError(
@@ -116,13 +119,26 @@ class LearnedPolicy(BasePolicy):
                 f"observation layout {layout()} of scenario {scenario.name!r} (no channel acknowledgements: "
                 "channel.ack = false): run it on a channel with ack = true, or retrain"
             )
+        if self.history and scenario.channel.ack:
+            raise ValueError(
+                f"policy {self.path}: its field 'obs_layout' is {layout(history=True)} (layout 3, the history "
+                f"fields), which does not match scenario {scenario.name!r}'s channel with acknowledgements "
+                "(layout 2): run it on a channel with ack = false, or retrain"
+            )
         super().reset(num_episodes, scenario, seed)
         if self._seed is None:
             self._rng = np.random.default_rng(None if seed is None else [seed, 0x1EA2])
 
     def head(self, obs: np.ndarray) -> np.ndarray:
         """The action head's output: logits [..., 2] (broadcast) or the mean η [..., 1] (eta). A layout-1
-        policy reads the layout-1 prefix of a layout-2 observation (D40)."""
+        policy reads the layout-1 prefix of a layout-2 or layout-3 observation (D40, D64); a layout-3 policy
+        needs the history fields (a driver's ``Observer(sim, history=True)``)."""
+        if obs.shape[-1] < self.obs_dim:
+            want = "layout 3, with the history fields (D64)" if self.history else "layout 2, with acknowledgements"
+            raise ValueError(
+                f"policy {self.path}: observations of width {obs.shape[-1]}, expected {self.obs_dim} ({want}): "
+                f"build them with local_observations(sim, history={self.history}) / Observer(sim, history=...)"
+            )
         x = obs[..., : self.obs_dim].astype(np.float64)
         for W, b in self.layers[:-1]:
             x = self._act(x @ W.T + b)

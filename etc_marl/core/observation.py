@@ -12,6 +12,12 @@ message over a channel with acknowledgements (``channel.ack``) — and is what s
 (no channel acknowledgements, the default) is unchanged, so a layout-1 policy reads the first :data:`OBS_DIM`
 entries of either.
 
+Layout 3 (D64) is layout 1 with :data:`HISTORY_FIELDS` appended — what agent i knows of its neighbours' recent
+messages (the slots since it last heard one, least and mean over its neighbours) and its degree — and is what a
+policy trained with ``history`` observes: the policy chooses it, not the scenario, so a layout-1 policy reads the
+first :data:`OBS_DIM` entries of a layout-3 view as before. Defined on a perfect channel without delay (there a
+message of j reaches every neighbour in its slot, so i heard j exactly at j's last broadcast).
+
 Nothing here comes from another agent's true state, and there is no episode clock (a trigger that
 knows when the episode ends could game P(q,T); a real radio has no episode end).
 
@@ -71,15 +77,33 @@ ACK_MEANINGS: dict[str, str] = {
 ACK_LAYOUT_VERSION = 2
 OBS_DIM_ACK: int = OBS_DIM + sum(w for _, w in ACK_FIELDS)
 _ACKED = OBS_DIM
+#: Layout 3 (D64): the fields appended to layout 1 when the policy asks for agent i's history (``history``).
+HISTORY_FIELDS: tuple[tuple[str, int], ...] = (("heard_min", 1), ("heard_mean", 1), ("degree", 1))
+HISTORY_MEANINGS: dict[str, str] = {
+    "heard_min": "slots since the agent last received a message from any neighbour (0: one arrived this slot)",
+    "heard_mean": "mean over its neighbours j of the slots since it last received j's message",
+    "degree": "|N_i|, the number of its neighbours",
+}
+HISTORY_LAYOUT_VERSION = 3
+OBS_DIM_HISTORY: int = OBS_DIM + sum(w for _, w in HISTORY_FIELDS)
+_HEARD_MIN = OBS_DIM
 # first index of each field, as plain ints (compile-time constants in the numba pass below)
 _E, _E_DOT, _G_BAR, _S_BAR, _V_ERR, _EPS = (SLICES[k].start for k in ("e", "e_dot", "g_bar", "s_bar", "v_err", "eps"))
 _LHS1, _RHS1, _LHS2, _RHS2 = (SLICES[k].start for k in ("lhs1", "rhs1", "lhs2", "rhs2"))
 _MARGIN1, _MARGIN2, _SINCE = (SLICES[k].start for k in ("margin1", "margin2", "since"))
 
 
-def layout(ack: bool = False) -> dict:
-    """The layout as plain data (for sidecars and docs): field → [start, stop]; layout 2 with ``ack`` (D40)."""
+def layout(ack: bool = False, history: bool = False) -> dict:
+    """The layout as plain data (for sidecars and docs): field → [start, stop]; layout 2 with ``ack`` (D40),
+    layout 3 with ``history`` (D64)."""
+    _check_history(ack, history)
     fields = {k: [s.start, s.stop] for k, s in SLICES.items()}
+    if history:
+        o = OBS_DIM
+        for name, w in HISTORY_FIELDS:
+            fields[name] = [o, o + w]
+            o += w
+        return {"version": HISTORY_LAYOUT_VERSION, "dim": OBS_DIM_HISTORY, "fields": fields}
     if not ack:
         return {"version": LAYOUT_VERSION, "dim": OBS_DIM, "fields": fields}
     o = OBS_DIM
@@ -89,9 +113,34 @@ def layout(ack: bool = False) -> dict:
     return {"version": ACK_LAYOUT_VERSION, "dim": OBS_DIM_ACK, "fields": fields}
 
 
-def obs_dim(ack: bool = False) -> int:
-    """The width of an agent's view: OBS_DIM, or OBS_DIM_ACK over a channel with acknowledgements."""
+def obs_dim(ack: bool = False, history: bool = False) -> int:
+    """The width of an agent's view: OBS_DIM, OBS_DIM_ACK over a channel with acknowledgements, OBS_DIM_HISTORY
+    with the history fields (layout 3, D64)."""
+    _check_history(ack, history)
+    if history:
+        return OBS_DIM_HISTORY
     return OBS_DIM_ACK if ack else OBS_DIM
+
+
+def _check_history(ack: bool, history: bool) -> None:
+    if history and ack:
+        raise ValueError(
+            "history: got True over a channel with acknowledgements (channel.ack = true), expected a channel "
+            "without them: layout 3 (D64) appends its fields to layout 1 only"
+        )
+
+
+def check_history(sim) -> None:
+    """Refuse the history fields (layout 3, D64) on a batch whose channel loses or delays messages: there what
+    agent i received is not its neighbours' last broadcast, which is what the fields are computed from."""
+    for sc in sim.scenarios:
+        ch = sc.channel
+        if ch.kind != "perfect" or ch.delay != 0 or ch.delay_probs is not None:
+            raise ValueError(
+                f"history: scenario {sc.name!r} has channel kind {ch.kind!r}, delay {ch.delay}, delay_probs "
+                f"{ch.delay_probs}, expected a perfect channel without delay (layout 3, D64)"
+            )
+    _check_history(bool(getattr(sim, "ack", False)), True)
 
 
 def check_normalization(value: str) -> str:
@@ -152,12 +201,54 @@ def _fill_parallel(X, gbar, sbar, sides, slots, last_bc, qs, qsd, n, p, symlog_o
         _fill_episode(b, X, gbar, sbar, sides, slots, last_bc, qs, qsd, n, p, symlog_on, out)
 
 
-def local_observations(sim, normalization: str = "symlog", out: np.ndarray | None = None) -> np.ndarray:
+@njit(cache=True)
+def _fill_history(slots, last_bc, nbr_ptr, nbr_idx, symlog_on, out):
+    """Layout 3's fields (D64) into out[:, :, OBS_DIM:OBS_DIM_HISTORY] from each episode's CSR neighbour lists.
+
+    On a perfect channel without delay agent i receives j's message in the slot j sends it, so the slots since
+    i heard j are j's ``since`` (slots − 1 − last broadcast): what i itself counts, no other agent's state."""
+    B, N = last_bc.shape
+    for b in range(B):
+        for i in range(N):
+            lo = nbr_ptr[b, i]
+            hi = nbr_ptr[b, i + 1]
+            deg = hi - lo
+            least = 0.0
+            mean = 0.0
+            if deg > 0:
+                least = np.inf
+                for e in range(lo, hi):
+                    s = float(slots[b] - 1 - last_bc[b, nbr_idx[b, e]])
+                    least = min(least, s)
+                    mean += s
+                mean /= deg
+            vals = (least, mean, float(deg))
+            for k in range(3):
+                x = vals[k]
+                if symlog_on:
+                    x = np.log1p(x) if x >= 0.0 else -np.log1p(-x)
+                out[b, i, _HEARD_MIN + k] = np.float32(x)
+
+
+def history_observations(sim, normalization: str, out: np.ndarray) -> np.ndarray:
+    """Write layout 3's fields (D64) of BatchSimulator ``sim`` into ``out`` [B, N, OBS_DIM_HISTORY] (the layout-1
+    entries are left as they are); returns ``out``."""
+    g = sim.graphs
+    _fill_history(sim.slots, sim.last_broadcast, g.nbr_ptr, g.nbr_idx, normalization == "symlog", out)
+    return out
+
+
+def local_observations(
+    sim, normalization: str = "symlog", out: np.ndarray | None = None, history: bool = False
+) -> np.ndarray:
     """Every agent's local view [B, N, OBS_DIM] (float32) from a BatchSimulator at its current time
-    ([B, N, OBS_DIM_ACK], layout 2, when its channel acknowledges messages: ``sim.ack``)."""
+    ([B, N, OBS_DIM_ACK], layout 2, when its channel acknowledges messages: ``sim.ack``; [B, N, OBS_DIM_HISTORY],
+    layout 3, with ``history``: D64)."""
     ack = bool(getattr(sim, "ack", False))
+    if history:
+        check_history(sim)
     if out is None:
-        out = np.empty((sim.B, sim.N, obs_dim(ack)), dtype=np.float32)
+        out = np.empty((sim.B, sim.N, obs_dim(ack, history)), dtype=np.float32)
     # whether there is a reference is shared by a batch's episodes (D32, D36); sim.reference() is each one's own
     if sim.scenarios[0].reference is None:
         qs = sim.q  # ε_i is reported as 0 without a reference: q itself stands for q_i*
@@ -183,6 +274,8 @@ def local_observations(sim, normalization: str = "symlog", out: np.ndarray | Non
     if ack:  # what each sender has learnt of its last message (D40), in [0, 1]
         acked = sim.acked
         out[:, :, _ACKED] = np.log1p(acked) if normalization == "symlog" else acked
+    if history:
+        history_observations(sim, normalization, out)
     return out
 
 
@@ -199,10 +292,13 @@ class Observer:
     batch large enough for the threaded fill go through the dispatcher.
     """
 
-    def __init__(self, sim, normalization: str = "symlog"):
+    def __init__(self, sim, normalization: str = "symlog", history: bool = False):
         self.sim = sim
         self.ack = bool(getattr(sim, "ack", False))
-        self.shape = (sim.B, sim.N, obs_dim(self.ack))
+        self.history = bool(history)  # layout 3's fields appended (D64), after the fill below
+        if self.history:
+            check_history(sim)
+        self.shape = (sim.B, sim.N, obs_dim(self.ack, self.history))
         self.normalization = check_normalization(normalization)
         self.symlog = normalization == "symlog"
         self.tracking = sim.scenarios[0].reference is not None  # shared by a batch's episodes (D32, D36)
@@ -234,6 +330,8 @@ class Observer:
         if self.ack:  # what each sender has learnt of its last message (D40), in [0, 1]
             acked = sim.acked
             out[:, :, _ACKED] = np.log1p(acked) if self.symlog else acked
+        if self.history:
+            history_observations(sim, self.normalization, out)
         return out
 
 

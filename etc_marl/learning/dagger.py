@@ -36,7 +36,7 @@ import numpy as np
 from etc_marl.analysis.family_compare import as_family, batches
 from etc_marl.baselines.learned import FORMAT, LearnedPolicy
 from etc_marl.baselines.teacher import LookaheadTeacher
-from etc_marl.core.observation import OBS_DIM_ACK, layout, local_observations
+from etc_marl.core.observation import OBS_DIM_ACK, OBS_DIM_HISTORY, layout, local_observations
 from etc_marl.core.simulator import BatchSimulator
 from etc_marl.envs.spaces import clip_observations
 from etc_marl.scenario import Scenario
@@ -64,6 +64,7 @@ class DaggerConfig:
     pos_weight: float = 3.0  # weight of the broadcast class in the logistic loss
     beta: float = 0.5  # iteration j ≥ 1 executes the teacher's decision with probability beta**j per decision
     seed: int = 0
+    history: bool = False  # the student reads layout 3: layout 1 + agent i's history fields (D64)
 
     def __post_init__(self) -> None:
         for name in ("iterations", "draws", "epochs", "batch_size", "horizon"):
@@ -89,11 +90,12 @@ def collect(
     normalization: str = "symlog",
     beta: float = 0.0,
     seed: int = 0,
+    history: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, dict]:
     """Run the draws (one episode each, seeds ``seeds``) with ``student`` deciding — the teacher when None, and
     the teacher with probability ``beta`` per decision (a stream seeded by ``seed``) — and label every
     decision with the teacher's. Returns observations [M, D] float32 (D = OBS_DIM, or OBS_DIM_ACK over a channel
-    with acknowledgements, D40), labels [M] bool and counts
+    with acknowledgements, D40; OBS_DIM_HISTORY with ``history``, D64), labels [M] bool and counts
     (messages sent, agent-steps)."""
     rng = np.random.default_rng([seed, 0xDA66E2])
     obs_all: list[np.ndarray] = []
@@ -106,7 +108,7 @@ def collect(
         teacher.reset(sim.B, scenarios[idx[0]], seeds[idx[0]])
         while not sim.done:
             live = ~sim.episode_done & ~sim.diverged
-            obs = clip_observations(local_observations(sim, normalization), normalization)
+            obs = clip_observations(local_observations(sim, normalization, history=history), normalization)
             label = teacher(obs)
             act = label
             if student is not None:
@@ -191,8 +193,10 @@ def export_student(layers, path: str | Path, meta: dict, extra: dict | None = No
     for k, (W, b) in enumerate(layers):
         arrays[f"W{k}"], arrays[f"b{k}"] = W, b
     atomic_write(path, lambda fh: np.savez(fh, **arrays))
-    ack = layers[0][0].shape[1] == OBS_DIM_ACK  # the layout its first layer reads: 1, or 2 with the ack field (D40)
-    side = {"format": FORMAT, "activation": "tanh", "obs_layout": layout(ack), "action_mode": "broadcast", **meta}
+    # the layout its first layer reads: 1, 2 with the ack field (D40) or 3 with the history fields (D64)
+    width = layers[0][0].shape[1]
+    lay = layout(width == OBS_DIM_ACK, history=width == OBS_DIM_HISTORY)
+    side = {"format": FORMAT, "activation": "tanh", "obs_layout": lay, "action_mode": "broadcast", **meta}
     atomic_write(path.with_suffix(".json"), json.dumps(side, indent=2))
     return path
 
@@ -236,6 +240,8 @@ def distil(
     out.mkdir(parents=True, exist_ok=True)
     conf_file = out / "config.json"
     conf = {"family": fam.to_dict(), "config": asdict(cfg)}
+    if not cfg.history:  # a run written before the field existed is the same run
+        del conf["config"]["history"]
     if conf_file.exists() and json.loads(conf_file.read_text()) != json.loads(json.dumps(conf)):
         raise ValueError(f"out: {out} holds a distillation with another family or config; use another folder")
     atomic_write(conf_file, json.dumps(conf, indent=2))
@@ -255,7 +261,9 @@ def distil(
             seeds = list(range(first, first + cfg.draws))
             scenarios = fam.draws(seeds)
             student = None if layers is None else _Student(layers)
-            obs, lab, counts = collect(scenarios, seeds, teacher, student, beta=cfg.beta**j, seed=first)
+            obs, lab, counts = collect(
+                scenarios, seeds, teacher, student, beta=cfg.beta**j, seed=first, history=cfg.history
+            )
             steps = counts["agent_steps"]
             atomic_write(data, lambda fh, o=obs, la=lab, s=steps: np.savez(fh, obs=o, labels=la, agent_steps=s))
         total_steps += steps

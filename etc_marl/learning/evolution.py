@@ -48,7 +48,7 @@ from etc_marl.analysis.family_compare import as_family, batches
 from etc_marl.baselines.learned import LearnedPolicy
 from etc_marl.core.action_maps import eta_from_action
 from etc_marl.core.metrics import p_tail
-from etc_marl.core.observation import local_observations, obs_dim
+from etc_marl.core.observation import OBS_DIM_HISTORY, local_observations, obs_dim
 from etc_marl.core.simulator import BatchSimulator
 from etc_marl.envs.spaces import clip_observations
 from etc_marl.learning.dagger import export_student, log_progress, student_meta
@@ -92,6 +92,7 @@ class EvolutionConfig:
     eta_max: float = 10.0  # "eta": η ∈ [0, eta_max], from the unit output a ∈ [−1, 1] (clipped)
     init_eta: float = 1.25  # "eta" without init: start from the constant η (the analytic trigger at that η)
     average: int = 0  # validate (and keep) the mean of the last `average` generations' parameters; 0: the last's
+    history: bool = False  # the policy reads layout 3: layout 1 + agent i's history fields (D64)
 
     def __post_init__(self) -> None:
         k = self.init_period
@@ -199,6 +200,7 @@ def evaluate_population(
     PTail = np.zeros((C, D))
     diverged = np.zeros((C, D), dtype=bool)
     steps = 0
+    history = sizes[0] == OBS_DIM_HISTORY  # the copies read layout 3 (D64): their first layer's width says so
     for idx in batches(list(scenarios)):
         rows_c = np.repeat(np.arange(C), len(idx))  # episode b runs copy rows_c[b] on draw rows_d[b]
         rows_d = np.tile(np.asarray(idx), C)
@@ -213,7 +215,7 @@ def evaluate_population(
         k = 1
         while not sim.done:
             live = ~sim.episode_done
-            x = clip_observations(local_observations(sim, "symlog"), "symlog").astype(np.float64)
+            x = clip_observations(local_observations(sim, "symlog", history=history), "symlog").astype(np.float64)
             for W, b in layers_t[:-1]:
                 x = np.tanh(np.matmul(x, W) + b[:, None, :])
             W, b = layers_t[-1]
@@ -461,7 +463,8 @@ def evolve(
             raise ValueError(f"out: {out} holds a run with another family or config; use another folder")
     atomic_write(conf_file, json.dumps(conf, indent=2))
     eta = cfg.action_mode == "eta"
-    dim = obs_dim(fam.draw(VALIDATION_SEED).channel.ack)  # layout 2 over a channel with acknowledgements (D40)
+    # layout 2 over a channel with acknowledgements (D40), layout 3 with the history fields (D64)
+    dim = obs_dim(fam.draw(VALIDATION_SEED).channel.ack, cfg.history)
     sizes, w = initial_weights(cfg, dim)
     state_file = out / "state.npz"
     run_eta = cfg.eta_max if eta else None

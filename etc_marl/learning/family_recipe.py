@@ -86,6 +86,9 @@ class FamilyTrainConfig:
     average: int = 0
     """keep the mean of the last AVERAGE generations' parameters (validated, and the policy if best there)
     instead of one generation's (0: one generation's, as before)"""
+    history: bool = False
+    """the policy also observes agent i's history (layout 3, D64): the slots since it last heard a neighbour
+    (least and mean over its neighbours) and its degree; default: layout 1, as before"""
     sigma: float = 0.05
     """the evolution strategy's perturbation (parameter units)"""
     lr: float = 0.03
@@ -100,6 +103,7 @@ class FamilyTrainConfig:
             pos_weight=1.0,
             beta=0.0,
             seed=self.seed,
+            history=self.history,
         )
 
     def evolution(self, init: str | None, since: bool = True) -> EvolutionConfig:
@@ -121,6 +125,7 @@ class FamilyTrainConfig:
             action_mode=self.action_mode,
             init_eta=self.init_eta,
             average=self.average,
+            history=self.history,
         )
 
     def refine(self, init: str) -> EvolutionConfig:
