@@ -80,3 +80,10 @@ def test_env_docstrings_have_gymnasiums_sections_and_point_to_the_fields(module)
     # no copy of the table: no row of slices, and not the fields' meanings one after the other
     assert not re.search(r"^\|\s*\d+(:\d+)?\s*\|", doc, flags=re.M)
     assert sum(MEANINGS[name] in doc for name in MEANINGS) <= 1
+
+
+def test_doc_history_table_is_the_rendered_one():
+    """Layout 3's table (D64) in docs/ENVIRONMENT.md is what etc_marl.envs.fields.history_table() renders."""
+    from etc_marl.envs.fields import history_table
+
+    assert history_table() in DOC.read_text(encoding="utf-8")

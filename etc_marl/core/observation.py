@@ -82,7 +82,7 @@ HISTORY_FIELDS: tuple[tuple[str, int], ...] = (("heard_min", 1), ("heard_mean", 
 HISTORY_MEANINGS: dict[str, str] = {
     "heard_min": "slots since the agent last received a message from any neighbour (0: one arrived this slot)",
     "heard_mean": "mean over its neighbours j of the slots since it last received j's message",
-    "degree": "|N_i|, the number of its neighbours",
+    "degree": "the number of its neighbours (its degree in the graph of K)",
 }
 HISTORY_LAYOUT_VERSION = 3
 OBS_DIM_HISTORY: int = OBS_DIM + sum(w for _, w in HISTORY_FIELDS)

@@ -8,9 +8,9 @@ copying the table.
 
 from __future__ import annotations
 
-from etc_marl.core.observation import FIELDS, MEANINGS, SLICES
+from etc_marl.core.observation import FIELDS, HISTORY_FIELDS, HISTORY_MEANINGS, MEANINGS, OBS_DIM, SLICES
 
-__all__ = ["MEANINGS", "observation_table", "slice_text"]
+__all__ = ["MEANINGS", "history_table", "observation_table", "slice_text"]
 
 
 def slice_text(name: str) -> str:
@@ -24,4 +24,14 @@ def observation_table() -> str:
     entries in all)."""
     rows = ["| slice | field | meaning |", "|---|---|---|"]
     rows += [f"| {slice_text(name)} | `{name}` | {MEANINGS[name]} |" for name, _ in FIELDS]
+    return "\n".join(rows)
+
+
+def history_table() -> str:
+    """The table of layout 3's appended fields (D64; scalars from OBS_DIM on), as docs/ENVIRONMENT.md shows it."""
+    rows = ["| slice | history field | meaning |", "|---|---|---|"]
+    o = OBS_DIM
+    for name, w in HISTORY_FIELDS:
+        rows.append(f"| {o if w == 1 else f'{o}:{o + w}'} | `{name}` | {HISTORY_MEANINGS[name]} |")
+        o += w
     return "\n".join(rows)
