@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+from test_teacher import small_family  # tests/ is on the path (pytest prepend mode)
 
 from etc_marl import preset
 from etc_marl.analysis.family_compare import run_draws
@@ -18,7 +19,6 @@ from etc_marl.core.observation import (
     obs_dim,
 )
 from etc_marl.core.simulator import BatchSimulator
-from tests.test_teacher import small_family
 
 _H = {name: OBS_DIM + k for k, (name, _) in enumerate(HISTORY_FIELDS)}
 
