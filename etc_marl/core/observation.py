@@ -128,7 +128,9 @@ def _fill_episode(b, X, gbar, sbar, sides, slots, last_bc, qs, qsd, n, p, symlog
         row[_SINCE] = slots[b] - 1 - last_bc[b, i]  # slots since the last broadcast (0 right after one)
         for k in range(OBS_DIM):
             x = row[k]
-            if symlog_on:
+            # log1p(±0) = ±0, so an exact zero (the DI's third components, ε without a reference, e and ė after a
+            # broadcast: a third to a half of a row) skips the call, 80 % of the fill's time, with the same bits
+            if symlog_on and x != 0.0:
                 x = np.log1p(x) if x >= 0.0 else -np.log1p(-x)
             v = np.float32(x)
             # a negative margin too small for float32 would become −0.0, which compares ≥ 0: keep it

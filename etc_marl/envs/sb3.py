@@ -52,7 +52,9 @@ episode, naming the field.
 
 SB3 semantics: an episode that ends (divergence, or ``max_cycles`` steps) is reset at once; its N entries
 get ``done``, ``infos[k]["terminal_observation"]``, ``"TimeLimit.truncated"`` (True for the time limit, so
-PPO bootstraps), ``"episode_P_T"``, ``"episode_messages"`` and ``"diverged"``.
+PPO bootstraps), ``"episode_P_T"``, ``"episode_messages"`` and ``"diverged"``; every other entry's info is an
+empty dict. The infos come as a :class:`etc_marl.envs.infos.StepInfos`, a sequence of these dicts built when first
+read (D62): a loop that does not read them does not pay for B·N dicts a step.
 
 ## Arguments
 
@@ -75,6 +77,7 @@ import numpy as np
 
 from etc_marl.envs.actions import ActionSpec, agent_namer, validate
 from etc_marl.envs.core import FormationBatch
+from etc_marl.envs.infos import StepInfos
 from etc_marl.envs.source import conditioned_on_team_size, resolve_family, team_size_field, team_weights
 from etc_marl.envs.spaces import observation_box
 from etc_marl.scenario.family import Family
@@ -200,7 +203,7 @@ class SharedPolicyVecEnv(VecEnv):
             self._name,
             f"{self.action_space} for each of the {self.num_envs} sub-envs",
         )
-        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        ended_infos: dict[int, dict[str, Any]] = {}  # the entries of ended episodes; the others are built if read
         obs_all, rew_all, done_all = [], [], []
         for g, core in enumerate(self.cores):
             lo, hi = int(self._bounds[g]), int(self._bounds[g + 1])
@@ -210,22 +213,29 @@ class SharedPolicyVecEnv(VecEnv):
             done_ep = term | trunc
             if done_ep.any():
                 ended = np.flatnonzero(done_ep)
-                flat = obs.reshape(-1, core.obs_dim)
-                for b in ended.tolist():
+                # what an ended episode's N entries report, gathered once per episode (not per entry): its last
+                # observations (one copy, each entry its own row of it), the flags and the episode's figures
+                last = obs[ended].copy()  # [E, N, D]
+                time_limit = (trunc[ended] & ~term[ended]).tolist()
+                P_T = core.sim.P[ended].tolist()
+                messages = core.sim.messages[ended].sum(axis=1).tolist()
+                diverged = term[ended].tolist()
+                for j, b in enumerate(ended.tolist()):
                     for i in range(N):
-                        k = b * N + i
-                        info = infos[lo + k]
-                        info["terminal_observation"] = flat[k].copy()
-                        info["TimeLimit.truncated"] = bool(trunc[b] and not term[b])
-                        info["episode_P_T"] = float(core.sim.P[b])
-                        info["episode_messages"] = int(core.sim.messages[b].sum())
-                        info["diverged"] = bool(term[b])
+                        ended_infos[lo + b * N + i] = {
+                            "terminal_observation": last[j, i],
+                            "TimeLimit.truncated": time_limit[j],
+                            "episode_P_T": P_T[j],
+                            "episode_messages": messages[j],
+                            "diverged": diverged[j],
+                        }
                 obs = core.reset(self._seed_stream.draw(ended.size), episodes=ended)
             obs_all.append(obs)
             rew_all.append(rew.reshape(-1))
             done_all.append(np.repeat(done_ep, N))
         rewards = rew_all[0] if len(rew_all) == 1 else np.concatenate(rew_all)
         dones = done_all[0] if len(done_all) == 1 else np.concatenate(done_all)
+        infos = StepInfos(size=self.num_envs, ended=ended_infos)
         return self._flat(obs_all), rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:

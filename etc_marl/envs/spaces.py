@@ -47,9 +47,16 @@ def observation_box(normalization: str, shape: tuple[int, ...]) -> spaces.Box:
 _CLIP_BOUNDS = {k: (np.float32(-v), np.float32(v)) for k, v in OBS_BOUNDS.items()}
 
 
+try:  # the clip ufunc that np.clip calls (numpy >= 2 moved it to numpy._core), without np.clip's Python layers
+    from numpy._core.umath import clip as _clip
+except ImportError:  # pragma: no cover - numpy 1.x
+    from numpy.core.umath import clip as _clip
+
+
 def clip_observations(obs: np.ndarray, normalization: str) -> np.ndarray:
     """Observations clipped into the declared bound, in place (float32 [..., OBS_DIM])."""
     lo, hi = _CLIP_BOUNDS[normalization]
-    # np.clip's result (NaN stays NaN) from its two ufuncs: np.clip's Python layers cost 3× these on a small batch,
-    # and an episode driver clips every slot
-    return np.minimum(np.maximum(obs, lo, out=obs), hi, out=obs)
+    # np.clip's result (NaN stays NaN) in one pass of its ufunc: np.clip's Python layers cost 3× the call on a small
+    # batch, where an episode driver clips every slot, and maximum then minimum (two passes) 5× it on B·N = 6 144
+    # agents (docs/PERFORMANCE.md, 2026-12-22)
+    return _clip(obs, lo, hi, out=obs)
