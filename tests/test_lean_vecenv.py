@@ -67,7 +67,13 @@ def test_the_vec_env_builds_no_infos_until_read():
             assert not dones.any() and all(d == {} for d in infos)
     assert dones.all()
     for k, info in enumerate(infos):  # the time limit: SB3's keys, in the order of the eager form
-        assert list(info) == ["terminal_observation", "TimeLimit.truncated", "episode_P_T", "episode_messages", "diverged"]
+        assert list(info) == [
+            "terminal_observation",
+            "TimeLimit.truncated",
+            "episode_P_T",
+            "episode_messages",
+            "diverged",
+        ]
         assert info["TimeLimit.truncated"] is True and info["terminal_observation"].shape == (OBS_DIM,)
         assert info is not infos[(k + 1) % n]
 
