@@ -5,7 +5,8 @@
    length) when mpe2 is installed: ``mpe2.simple_spread_v4`` (mpe2 >= 1.2) or ``mpe2.simple_spread_v3``
    (earlier), the output says which ran. Target: ≥ 10× MPE.
 2. ``SharedPolicyVecEnv`` agent-steps/s at B = 64, 256 and 1024 (B·N sub-envs, random actions, autoresets
-   included), wall and per CPU second, beside the BatchSimulator alone with the same decisions (the env's
+   included), wall and per CPU second, beside the same loop reading every info each step as SB3's PPO does (the
+   infos are built when first read, D62) and the BatchSimulator alone with the same decisions (the env's
    overhead). Target: ≥ 3 M agent-steps/s at B = 1024.
 3. stable-baselines3 PPO fps (``model.learn`` timesteps / wall s, torch.set_num_threads(1)) on
    ``SharedPolicyVecEnv`` (B = 64: 384 sub-envs) beside PPO on the SuperSuit path of the same ParallelEnv
@@ -143,8 +144,15 @@ def bench_shared(B: int, min_seconds: float) -> dict | None:
         env.step(pool[k[0] & 15])
         k[0] += 1
 
+    def step_reading():  # as SB3's collect_rollouts: every info read (_update_info_buffer), which builds them (D62)
+        infos = env.step(pool[k[0] & 15])[3]
+        for info in infos:
+            info.get("episode")
+        k[0] += 1
+
     _timed_loop(step, 0.2, 8)
     n, c, s = _timed_loop_cpu(step, min_seconds, 8)
+    nr, cr, sr = _timed_loop_cpu(step_reading, min_seconds, 8)
     return {
         "B": B,
         "sub_envs": B * N,
@@ -153,6 +161,8 @@ def bench_shared(B: int, min_seconds: float) -> dict | None:
         "vec_steps_per_s": n / s,
         "steps": n,
         "seconds": s,
+        "reading_infos_agent_steps_per_s": nr * B * N / sr,
+        "reading_infos_agent_steps_per_cpu_s": nr * B * N / cr,
         "parallel_kernel": bool(env.core.sim.parallel),
     }
 
@@ -301,6 +311,11 @@ def main() -> None:
             f"SharedPolicyVecEnv B={r['B']:5d} ({r['sub_envs']} sub-envs)  agent-steps/s "
             f"{r['agent_steps_per_s']:>12,.0f}  per CPU s {r['agent_steps_per_cpu_s']:>12,.0f}"
             + ("  (target >= 3,000,000)" if r["B"] == 1024 else "")
+        )
+        say(
+            f"  the same, every info read each step (as PPO)  agent-steps/s "
+            f"{r['reading_infos_agent_steps_per_s']:>12,.0f}  "
+            f"per CPU s {r['reading_infos_agent_steps_per_cpu_s']:>12,.0f}"
         )
         say(
             f"  BatchSimulator alone, same decisions        agent-slots/s {sim['agent_slots_per_s']:>12,.0f}  "
