@@ -212,9 +212,16 @@ class Observer:
         # without a reference ε_i is reported as 0: q itself stands for q_i* (a view of X, as X never moves)
         self._free = None if self.tracking else (sim.q, np.zeros((sim.B, sim.n)))
         self._entry = None  # the compiled serial fill of the no-reference arguments (bound at the first call)
+        # with it, every argument but ``out`` when nothing follows the fill (no acknowledgements): a slot loop's call
+        # into a fresh array then only allocates and calls (2.6 µs of a 21 µs call at B = 3, N = 7, 2026-12-22)
+        self._bound: tuple | None = None
 
     def __call__(self, out: np.ndarray | None = None) -> np.ndarray:
         sim = self.sim
+        if out is None and self._bound is not None and not threads.use_threaded(sim.B):
+            out = np.empty(self.shape, dtype=np.float32)
+            self._entry(*self._bound, out)
+            return out
         if out is None:
             out = np.empty(self.shape, dtype=np.float32)
         if self.tracking:
@@ -233,6 +240,8 @@ class Observer:
             if not self.tracking and out.flags.carray:
                 compiled = _fill.overloads.get(tuple(_fill.typeof_pyval(a) for a in args))
                 self._entry = None if compiled is None else compiled.entry_point
+                if self._entry is not None and not self.ack:
+                    self._bound = args[:-1]
         if self.ack:  # what each sender has learnt of its last message (D40), in [0, 1]
             acked = sim.acked
             out[:, :, _ACKED] = np.log1p(acked) if self.symlog else acked
