@@ -59,7 +59,7 @@ from etc_marl.core.kernel_args import Agents, Edges, Episodes, Missions, Outputs
 from etc_marl.core.layout import LHS1, LHS2, RHS1, RHS2
 from etc_marl.core.reference import FORMATION_ONLY, agent_target3, reference3
 from etc_marl.core.triggering import trigger_sides
-from etc_marl.models import DI, coriolis_mul, mass_div, n_dim, n_params
+from etc_marl.models import DI, SS, coriolis_mul, mass_div, n_dim, n_params
 
 # the stages of a thread's RK4 scratch, Scratch.stages[w, N_STAGE, N, S]
 X0, XT, K1, K2, K3, K4 = range(6)  # x(t₀) (restored on divergence), the trial state, k₁ … k₄
@@ -336,7 +336,10 @@ def slot_serial(episodes, broadcast, active, perturbations, missions, graphs, pa
         # call, whose ~30 array arguments cost ≈ 45 ns even to return at once: a batch of mixed horizons or an
         # autoreset holds many inactive episodes
         if active[b]:
-            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, None, prm.model)
+            if prm.model == SS:  # each model's own compiled slot (n, p constants; issue 16)
+                _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, None, SS)
+            else:
+                _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, None, DI)
 
 
 @njit(cache=True, _nrt=False, parallel=True)
@@ -351,7 +354,10 @@ def slot_parallel(episodes, broadcast, active, perturbations, missions, graphs, 
     out = Outputs(*outputs)
     for b in prange(ep.X.shape[0]):
         if active[b]:  # as in slot_serial
-            _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, None, prm.model)
+            if prm.model == SS:  # each model's own compiled slot (n, p constants; issue 16)
+                _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, None, SS)
+            else:
+                _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, None, DI)
 
 
 @njit(cache=True, _nrt=False)
@@ -368,8 +374,28 @@ def observe(episodes, times, missions, graphs, params, scratch, outputs):
     for b in range(ep.X.shape[0]):
         agents = _episode_agents(msn, b)
         graph = episode_graph(grs, b)
-        _observe_episode(b, ep.X[b], None, None, times[b], ep.q1s0, agents, graph, prm, Y, out, prm.model)
+        if prm.model == SS:  # each model's own compiled slot (n, p constants; issue 16)
+            _observe_episode(b, ep.X[b], None, None, times[b], ep.q1s0, agents, graph, prm, Y, out, SS)
+        else:
+            _observe_episode(b, ep.X[b], None, None, times[b], ep.q1s0, agents, graph, prm, Y, out, DI)
 
+
+
+@njit(cache=True, _nrt=False)
+def slot_serial_any_model(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs):
+    """:func:`slot_serial` as it was before the ship got its own compiled slot: one episode slot for both models,
+    branching on the run-time model id inside every per-agent formula (n, p run-time values). Not used by the
+    simulator; the peer its benchmarks and tests compare the model-specialised slots with (same bits)."""
+    ep = Episodes(*episodes)
+    dist = Perturbations(*perturbations)
+    msn = Missions(*missions)
+    grs = Graphs(*graphs)
+    prm = Params(*params)
+    scr = Scratch(*scratch)
+    out = Outputs(*outputs)
+    for b in range(ep.X.shape[0]):
+        if active[b]:
+            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, None, prm.model)
 
 # The entry points of the per-edge estimates (D38): as the three above, with the Edges (edges) last.
 @njit(cache=True, _nrt=False)
@@ -385,7 +411,10 @@ def slot_serial_edges(episodes, broadcast, active, perturbations, missions, grap
     edg = Edges(*edges)
     for b in range(ep.X.shape[0]):
         if active[b]:
-            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, edg, prm.model)
+            if prm.model == SS:  # each model's own compiled slot (n, p constants; issue 16)
+                _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, edg, SS)
+            else:
+                _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, edg, DI)
 
 
 @njit(cache=True, _nrt=False, parallel=True)
@@ -401,7 +430,10 @@ def slot_parallel_edges(episodes, broadcast, active, perturbations, missions, gr
     edg = Edges(*edges)
     for b in prange(ep.X.shape[0]):
         if active[b]:
-            _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, edg, prm.model)
+            if prm.model == SS:  # each model's own compiled slot (n, p constants; issue 16)
+                _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, edg, SS)
+            else:
+                _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, edg, DI)
 
 
 @njit(cache=True, _nrt=False)
@@ -418,7 +450,10 @@ def observe_edges(episodes, times, missions, graphs, params, scratch, outputs, e
     for b in range(ep.X.shape[0]):
         agents = _episode_agents(msn, b)
         graph = episode_graph(grs, b)
-        _observe_episode(b, ep.X[b], edg.X[b], edg.rows, times[b], ep.q1s0, agents, graph, prm, Y, out, prm.model)
+        if prm.model == SS:  # each model's own compiled slot (n, p constants; issue 16)
+            _observe_episode(b, ep.X[b], edg.X[b], edg.rows, times[b], ep.q1s0, agents, graph, prm, Y, out, SS)
+        else:
+            _observe_episode(b, ep.X[b], edg.X[b], edg.rows, times[b], ep.q1s0, agents, graph, prm, Y, out, DI)
 
 
 # The double integrator's own entry points: as the six above with the model fixed at compile time (the integer
