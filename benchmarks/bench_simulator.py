@@ -37,6 +37,7 @@ import numba
 import numpy as np
 
 from etc_marl import BatchSimulator, preset
+from etc_marl.core import kernels as kn
 from etc_marl.scenario.families import family
 from etc_marl.scenario.family import Family
 
@@ -48,12 +49,16 @@ def measure(
     per_edge: bool | None = None,
     parallel: bool | None = None,
     soa: bool = True,
+    kernel=None,
 ) -> dict:
     """Run whole batches (reset, then Theorem 1's trigger to every episode's end) for at least min_seconds.
 
     ``scenario``: one scenario (B episodes of it) or a list of scenarios (one episode each, B None). ``soa``
-    False: the present kernel even where the SoA slot (kernels_soa, D56) would run."""
+    False: the present kernel even where the SoA slot (kernels_soa, D56) would run; ``kernel`` another serial slot
+    entry point to run instead of the simulator's (the old path of a comparison)."""
     sim = BatchSimulator(scenario, B, per_edge=per_edge, parallel=parallel)
+    if kernel is not None:
+        sim._kernel = kernel
     if not soa:
         sim._soa = None  # the simulator's switch to the SoA slot (None: never tried)
     sim.reset(seed=0)
@@ -80,11 +85,13 @@ def measure(
     }
 
 
-def kernel_alone_us(scenario, calls: int = 20_000) -> float:
+def kernel_alone_us(scenario, calls: int = 20_000, kernel=None) -> float:
     """CPU µs per call of the compiled slot function alone at B = 1 (no dispatcher, no Python around it): the slot
     of one running episode, its clock and perturbation cursor put back before each call (the best of five runs;
-    CPU time, as the machine is shared)."""
+    CPU time, as the machine is shared); ``kernel`` as in :func:`measure`."""
     sim = BatchSimulator(scenario, 1)
+    if kernel is not None:
+        sim._kernel = kernel
     sim.reset(seed=0)
     for _ in range(3):
         sim.step(sim.trigger())
@@ -103,6 +110,29 @@ def kernel_alone_us(scenario, calls: int = 20_000) -> float:
             kernel(episodes, bc, active, *tail)
         best = min(best, (time.process_time() - start) / calls)
     return 1e6 * best
+
+
+def ship_peer(row: dict, scenario, B: int, min_s: float) -> str:
+    """The ship's own compiled slot (D58, what the simulator runs) against the slot before it
+    (``kernels.slot_serial_any_model``: the model a run-time value), both serial, one after the other on the same
+    batch; adds the figures and their ratios to ``row`` and returns them as text."""
+    got = {}
+    for label, kernel in (("old", kn.slot_serial_any_model), ("new", kn.slot_serial)):
+        got[label] = measure(scenario, B, min_s, parallel=False, kernel=kernel)
+        if B == 1:
+            got[label]["kernel_us"] = kernel_alone_us(scenario, kernel=kernel)
+    old, new = got["old"], got["new"]
+    row["serial_old_agent_slots_per_s"] = old["agent_slots_per_s"]
+    row["serial_new_agent_slots_per_s"] = new["agent_slots_per_s"]
+    row["serial_cpu_ratio"] = old["cpu_us_per_agent_slot"] / new["cpu_us_per_agent_slot"]
+    text = (
+        f"   serial: old {old['agent_slots_per_s']:,.0f} → own slot {new['agent_slots_per_s']:,.0f} agent-slots/s "
+        f"(CPU {row['serial_cpu_ratio']:.2f}×)"
+    )
+    if B == 1:
+        row["kernel_old_us"], row["kernel_new_us"] = old["kernel_us"], new["kernel_us"]
+        text += f", compiled slot {old['kernel_us']:.2f} → {new['kernel_us']:.2f} µs"
+    return text + f", load {os.getloadavg()[0]:.1f}"
 
 
 def team_family(name: str, N: int) -> Family:
@@ -286,6 +316,8 @@ def main() -> None:
                         f"   CPU per slot {r['slot_cpu_us']:.2f} µs ({1e6 / r['slot_cpu_us']:,.0f} per CPU second), "
                         f"of which the compiled slot {r['kernel_us']:.2f} µs"
                     )
+                if sc.model == "SS":  # the ship's own compiled slot (D58) against the old any-model one, both serial
+                    extra += ship_peer(r, sc, B, min_s)
                 rows.append(r)
                 if not args.json:
                     print(

@@ -380,7 +380,6 @@ def observe(episodes, times, missions, graphs, params, scratch, outputs):
             _observe_episode(b, ep.X[b], None, None, times[b], ep.q1s0, agents, graph, prm, Y, out, DI)
 
 
-
 @njit(cache=True, _nrt=False)
 def slot_serial_any_model(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs):
     """:func:`slot_serial` as it was before the ship got its own compiled slot: one episode slot for both models,
@@ -396,6 +395,7 @@ def slot_serial_any_model(episodes, broadcast, active, perturbations, missions, 
     for b in range(ep.X.shape[0]):
         if active[b]:
             _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, None, prm.model)
+
 
 # The entry points of the per-edge estimates (D38): as the three above, with the Edges (edges) last.
 @njit(cache=True, _nrt=False)
