@@ -21,6 +21,9 @@ Episodes innermost (D56, ``--only soa``): the SoA slot of ``etc_marl.core.kernel
 on the same batches (di-formation, both estimators, B = 256, 1024, 4096, serial and threaded), alternately, with
 the ratio of the same run.
 
+The ship's rows (D58) also run the ship's slot before it had its own compiled form
+(``kernels.slot_serial_any_model``) and the present one, both serial, one after the other, with the CPU ratio.
+
 Targets (issue 2): DI, accurate estimator, B = 4096: ≥ 5 M agent-slots/s; B = 1: ≥ 20 000 episode-slots/s.
 Scenario families: a mixed batch costs at most 10 % more per agent-slot than a single-scenario batch.
 """
@@ -127,7 +130,8 @@ def ship_peer(row: dict, scenario, B: int, min_s: float) -> str:
     row["serial_cpu_ratio"] = old["cpu_us_per_agent_slot"] / new["cpu_us_per_agent_slot"]
     text = (
         f"   serial: old {old['agent_slots_per_s']:,.0f} → own slot {new['agent_slots_per_s']:,.0f} agent-slots/s "
-        f"(CPU {row['serial_cpu_ratio']:.2f}×)"
+        f"(CPU µs/agent-slot {old['cpu_us_per_agent_slot']:.3f} → {new['cpu_us_per_agent_slot']:.3f}, "
+        f"{row['serial_cpu_ratio']:.2f}×)"
     )
     if B == 1:
         row["kernel_old_us"], row["kernel_new_us"] = old["kernel_us"], new["kernel_us"]

@@ -320,7 +320,9 @@ def slot_serial(episodes, broadcast, active, perturbations, missions, graphs, pa
     episodes, perturbations, missions, graphs, params, scratch, outputs: the structures of
     :mod:`etc_marl.core.kernel_args` (and formation.Graphs) as plain tuples; broadcast [B, N] bool, the
     decisions for this slot; active [B] bool, the episodes to step. Each active episode's clock advances by
-    one slot and ``outputs`` holds what the slot produced at its end.
+    one slot and ``outputs`` holds what the slot produced at its end. Each model's episodes run the slot compiled
+    for it, the model id an integer literal (D58): the same operations as with a run-time id
+    (:func:`slot_serial_any_model`), with n and p constants.
     """
     # named again on entry, one statement each: to pass a namedtuple into a prange body, numba (0.68) looks up
     # the call that built it, and finds none behind a tuple unpacking or a helper's return value
@@ -569,7 +571,8 @@ _DI_KERNELS = {
 
 def for_model(kernel, model: int):
     """The entry point to call for a batch of model id ``model``: the DI's own one (compiled for it alone) for
-    the double integrator, else ``kernel`` (the generic one, which branches on Params.model at run time)."""
+    the double integrator, else ``kernel`` (the generic one, which branches on Params.model once per episode to
+    the slot compiled for that model, D58)."""
     return _DI_KERNELS[kernel] if model == DI else kernel
 
 
