@@ -128,7 +128,9 @@ def _fill_episode(b, X, gbar, sbar, sides, slots, last_bc, qs, qsd, n, p, symlog
         row[_SINCE] = slots[b] - 1 - last_bc[b, i]  # slots since the last broadcast (0 right after one)
         for k in range(OBS_DIM):
             x = row[k]
-            if symlog_on:
+            # log1p(±0) = ±0, so an exact zero (the DI's third components, ε without a reference, e and ė after a
+            # broadcast: a third to a half of a row) skips the call, 80 % of the fill's time, with the same bits
+            if symlog_on and x != 0.0:
                 x = np.log1p(x) if x >= 0.0 else -np.log1p(-x)
             v = np.float32(x)
             # a negative margin too small for float32 would become −0.0, which compares ≥ 0: keep it
@@ -210,9 +212,16 @@ class Observer:
         # without a reference ε_i is reported as 0: q itself stands for q_i* (a view of X, as X never moves)
         self._free = None if self.tracking else (sim.q, np.zeros((sim.B, sim.n)))
         self._entry = None  # the compiled serial fill of the no-reference arguments (bound at the first call)
+        # with it, every argument but ``out`` when nothing follows the fill (no acknowledgements): a slot loop's call
+        # into a fresh array then only allocates and calls (2.6 µs of a 21 µs call at B = 3, N = 7, 2026-12-22)
+        self._bound: tuple | None = None
 
     def __call__(self, out: np.ndarray | None = None) -> np.ndarray:
         sim = self.sim
+        if out is None and self._bound is not None and not threads.use_threaded(sim.B):
+            out = np.empty(self.shape, dtype=np.float32)
+            self._entry(*self._bound, out)
+            return out
         if out is None:
             out = np.empty(self.shape, dtype=np.float32)
         if self.tracking:
@@ -231,6 +240,8 @@ class Observer:
             if not self.tracking and out.flags.carray:
                 compiled = _fill.overloads.get(tuple(_fill.typeof_pyval(a) for a in args))
                 self._entry = None if compiled is None else compiled.entry_point
+                if self._entry is not None and not self.ack:
+                    self._bound = args[:-1]
         if self.ack:  # what each sender has learnt of its last message (D40), in [0, 1]
             acked = sim.acked
             out[:, :, _ACKED] = np.log1p(acked) if self.symlog else acked
