@@ -59,7 +59,7 @@ from etc_marl.core.kernel_args import Agents, Edges, Episodes, Missions, Outputs
 from etc_marl.core.layout import LHS1, LHS2, RHS1, RHS2
 from etc_marl.core.reference import FORMATION_ONLY, agent_target3, reference3
 from etc_marl.core.triggering import trigger_sides
-from etc_marl.models import DI, coriolis_mul, mass_div, n_dim, n_params
+from etc_marl.models import DI, SS, coriolis_mul, mass_div, n_dim, n_params
 
 # the stages of a thread's RK4 scratch, Scratch.stages[w, N_STAGE, N, S]
 X0, XT, K1, K2, K3, K4 = range(6)  # x(t₀) (restored on divergence), the trial state, k₁ … k₄
@@ -320,7 +320,9 @@ def slot_serial(episodes, broadcast, active, perturbations, missions, graphs, pa
     episodes, perturbations, missions, graphs, params, scratch, outputs: the structures of
     :mod:`etc_marl.core.kernel_args` (and formation.Graphs) as plain tuples; broadcast [B, N] bool, the
     decisions for this slot; active [B] bool, the episodes to step. Each active episode's clock advances by
-    one slot and ``outputs`` holds what the slot produced at its end.
+    one slot and ``outputs`` holds what the slot produced at its end. Each model's episodes run the slot compiled
+    for it, the model id an integer literal (D58): the same operations as with a run-time id
+    (:func:`slot_serial_any_model`), with n and p constants.
     """
     # named again on entry, one statement each: to pass a namedtuple into a prange body, numba (0.68) looks up
     # the call that built it, and finds none behind a tuple unpacking or a helper's return value
@@ -336,7 +338,10 @@ def slot_serial(episodes, broadcast, active, perturbations, missions, graphs, pa
         # call, whose ~30 array arguments cost ≈ 45 ns even to return at once: a batch of mixed horizons or an
         # autoreset holds many inactive episodes
         if active[b]:
-            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, None, prm.model)
+            if prm.model == SS:  # each model's own compiled slot (n, p constants; issue 16)
+                _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, None, SS)
+            else:
+                _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, None, DI)
 
 
 @njit(cache=True, _nrt=False, parallel=True)
@@ -351,7 +356,10 @@ def slot_parallel(episodes, broadcast, active, perturbations, missions, graphs, 
     out = Outputs(*outputs)
     for b in prange(ep.X.shape[0]):
         if active[b]:  # as in slot_serial
-            _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, None, prm.model)
+            if prm.model == SS:  # each model's own compiled slot (n, p constants; issue 16)
+                _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, None, SS)
+            else:
+                _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, None, DI)
 
 
 @njit(cache=True, _nrt=False)
@@ -368,7 +376,27 @@ def observe(episodes, times, missions, graphs, params, scratch, outputs):
     for b in range(ep.X.shape[0]):
         agents = _episode_agents(msn, b)
         graph = episode_graph(grs, b)
-        _observe_episode(b, ep.X[b], None, None, times[b], ep.q1s0, agents, graph, prm, Y, out, prm.model)
+        if prm.model == SS:  # each model's own compiled slot (n, p constants; issue 16)
+            _observe_episode(b, ep.X[b], None, None, times[b], ep.q1s0, agents, graph, prm, Y, out, SS)
+        else:
+            _observe_episode(b, ep.X[b], None, None, times[b], ep.q1s0, agents, graph, prm, Y, out, DI)
+
+
+@njit(cache=True, _nrt=False)
+def slot_serial_any_model(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs):
+    """:func:`slot_serial` as it was before the ship got its own compiled slot: one episode slot for both models,
+    branching on the run-time model id inside every per-agent formula (n, p run-time values). Not used by the
+    simulator; the peer its benchmarks and tests compare the model-specialised slots with (same bits)."""
+    ep = Episodes(*episodes)
+    dist = Perturbations(*perturbations)
+    msn = Missions(*missions)
+    grs = Graphs(*graphs)
+    prm = Params(*params)
+    scr = Scratch(*scratch)
+    out = Outputs(*outputs)
+    for b in range(ep.X.shape[0]):
+        if active[b]:
+            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, None, prm.model)
 
 
 # The entry points of the per-edge estimates (D38): as the three above, with the Edges (edges) last.
@@ -385,7 +413,10 @@ def slot_serial_edges(episodes, broadcast, active, perturbations, missions, grap
     edg = Edges(*edges)
     for b in range(ep.X.shape[0]):
         if active[b]:
-            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, edg, prm.model)
+            if prm.model == SS:  # each model's own compiled slot (n, p constants; issue 16)
+                _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, edg, SS)
+            else:
+                _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, edg, DI)
 
 
 @njit(cache=True, _nrt=False, parallel=True)
@@ -401,7 +432,10 @@ def slot_parallel_edges(episodes, broadcast, active, perturbations, missions, gr
     edg = Edges(*edges)
     for b in prange(ep.X.shape[0]):
         if active[b]:
-            _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, edg, prm.model)
+            if prm.model == SS:  # each model's own compiled slot (n, p constants; issue 16)
+                _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, edg, SS)
+            else:
+                _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, edg, DI)
 
 
 @njit(cache=True, _nrt=False)
@@ -418,7 +452,10 @@ def observe_edges(episodes, times, missions, graphs, params, scratch, outputs, e
     for b in range(ep.X.shape[0]):
         agents = _episode_agents(msn, b)
         graph = episode_graph(grs, b)
-        _observe_episode(b, ep.X[b], edg.X[b], edg.rows, times[b], ep.q1s0, agents, graph, prm, Y, out, prm.model)
+        if prm.model == SS:  # each model's own compiled slot (n, p constants; issue 16)
+            _observe_episode(b, ep.X[b], edg.X[b], edg.rows, times[b], ep.q1s0, agents, graph, prm, Y, out, SS)
+        else:
+            _observe_episode(b, ep.X[b], edg.X[b], edg.rows, times[b], ep.q1s0, agents, graph, prm, Y, out, DI)
 
 
 # The double integrator's own entry points: as the six above with the model fixed at compile time (the integer
@@ -534,7 +571,8 @@ _DI_KERNELS = {
 
 def for_model(kernel, model: int):
     """The entry point to call for a batch of model id ``model``: the DI's own one (compiled for it alone) for
-    the double integrator, else ``kernel`` (the generic one, which branches on Params.model at run time)."""
+    the double integrator, else ``kernel`` (the generic one, which branches on Params.model once per episode to
+    the slot compiled for that model, D58)."""
     return _DI_KERNELS[kernel] if model == DI else kernel
 
 
