@@ -42,7 +42,7 @@ from etc_marl.envs.spaces import clip_observations
 from etc_marl.scenario import Scenario
 from etc_marl.util.atomic import atomic_write
 
-__all__ = ["TRAIN_SEED", "DaggerConfig", "collect", "distil", "fit_student"]
+__all__ = ["TRAIN_SEED", "DaggerConfig", "calibrate_rate", "collect", "distil", "fit_student", "log_odds"]
 
 #: First training draw seed; iteration j of a run with seed s uses TRAIN_SEED + 100 000·s + j·draws + k.
 TRAIN_SEED = 1_000
@@ -65,6 +65,7 @@ class DaggerConfig:
     beta: float = 0.5  # iteration j ≥ 1 executes the teacher's decision with probability beta**j per decision
     seed: int = 0
     history: bool = False  # the student reads layout 3: layout 1 + agent i's history fields (D64)
+    calibrate: bool = False  # shift the head's bias so the student broadcasts at the teacher's rate (D66)
 
     def __post_init__(self) -> None:
         for name in ("iterations", "draws", "epochs", "batch_size", "horizon"):
@@ -170,6 +171,36 @@ def fit_student(obs: np.ndarray, labels: np.ndarray, cfg: DaggerConfig, init: li
     return layers
 
 
+def log_odds(layers, obs: np.ndarray) -> np.ndarray:
+    """The student's fitted log-odds of a broadcast (logit 1 − logit 0) at obs [M, D] → [M]."""
+    x = obs.astype(np.float64)
+    for W, b in layers[:-1]:
+        x = np.tanh(x @ W.T + b)
+    W, b = layers[-1]
+    z = x @ W.T + b
+    return z[..., 1] - z[..., 0]
+
+
+def calibrate_rate(layers, obs: np.ndarray, rate: float):
+    """The layers with the head's broadcast bias shifted so that the student broadcasts on the fraction
+    ``rate`` of the rows obs [M, D] (the teacher's rate on them; D66). The fit's ranking of the states is
+    kept: only the decision threshold moves, from log-odds 0 to the (1 − rate) quantile of the rows' log-odds.
+    A fit that is right about *where* the teacher broadcasts but, the class being rare, never clears log-odds
+    0 (the recipe's student at pos_weight 1) broadcasts again where it ranks the teacher's messages."""
+    z = log_odds(layers, obs)
+    if rate <= 0.0:
+        shift = -(z.max() + 1.0)  # the teacher never broadcasts there: neither does the student
+    else:
+        k = max(1, round(rate * z.size))  # broadcast on the k highest log-odds
+        top = np.partition(z, z.size - k)[z.size - k :]
+        below = z[z < top.min()]
+        threshold = 0.5 * (top.min() + below.max()) if below.size else top.min() - 1.0
+        shift = -threshold
+    out = [(W.copy(), b.copy()) for W, b in layers]
+    out[-1][1][1] += shift
+    return out
+
+
 class _Student:
     """The fitted layers as a batched decision function (the same arithmetic as LearnedPolicy.head)."""
 
@@ -177,12 +208,7 @@ class _Student:
         self.layers = layers
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        x = obs.astype(np.float64)
-        for W, b in self.layers[:-1]:
-            x = np.tanh(x @ W.T + b)
-        W, b = self.layers[-1]
-        z = x @ W.T + b
-        return z[..., 1] > z[..., 0]
+        return log_odds(self.layers, obs) > 0.0
 
 
 def export_student(layers, path: str | Path, meta: dict, extra: dict | None = None) -> Path:
@@ -240,8 +266,9 @@ def distil(
     out.mkdir(parents=True, exist_ok=True)
     conf_file = out / "config.json"
     conf = {"family": fam.to_dict(), "config": asdict(cfg)}
-    if not cfg.history:  # a run written before the field existed is the same run
-        del conf["config"]["history"]
+    for name in ("history", "calibrate"):  # a run written before the field existed is the same run
+        if not getattr(cfg, name):
+            del conf["config"][name]
     if conf_file.exists() and json.loads(conf_file.read_text()) != json.loads(json.dumps(conf)):
         raise ValueError(f"out: {out} holds a distillation with another family or config; use another folder")
     atomic_write(conf_file, json.dumps(conf, indent=2))
@@ -270,8 +297,10 @@ def distil(
         obs_pool.append(obs)
         lab_pool.append(lab)
         layers = fit_student(np.concatenate(obs_pool), np.concatenate(lab_pool), cfg, init=layers)
-        pred = _Student(layers)(np.concatenate(obs_pool))
         y = np.concatenate(lab_pool)
+        if cfg.calibrate:
+            layers = calibrate_rate(layers, np.concatenate(obs_pool), float(y.mean()))
+        pred = _Student(layers)(np.concatenate(obs_pool))
         row = {
             "iteration": j,
             "samples": int(y.size),

@@ -21,6 +21,7 @@ draws), a :class:`etc_marl.baselines.learned.LearnedPolicy`: local observation o
 from __future__ import annotations
 
 import json
+import math
 import shutil
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -60,6 +61,14 @@ class FamilyTrainConfig:
     """DAgger iterations (the first runs the teacher itself)"""
     dagger_draws: int = 12
     """training draws per DAgger iteration"""
+    dagger_pos_weight: float = 1.0
+    """weight of the broadcast class in the student's logistic loss (D65; 1: unweighted, as before)"""
+    dagger_calibrate: bool = False
+    """after each DAgger fit, move the student's decision threshold so that it broadcasts on as many of the
+    pooled states as the teacher does (D66; default: log-odds 0, as before)"""
+    dagger_beta: float = 0.0
+    """DAgger iteration j >= 1 executes the teacher's decision with probability dagger_beta**j per decision, so the
+    visited states include the teacher's (D65; 0: the student's alone, as before)"""
     generations: int = 150
     """generations of the evolution strategy"""
     population: int = 8
@@ -100,8 +109,9 @@ class FamilyTrainConfig:
             horizon=self.horizon,
             iterations=self.dagger_iterations,
             draws=self.dagger_draws,
-            pos_weight=1.0,
-            beta=0.0,
+            pos_weight=self.dagger_pos_weight,
+            beta=self.dagger_beta,
+            calibrate=self.dagger_calibrate,
             seed=self.seed,
             history=self.history,
         )
@@ -136,6 +146,11 @@ class FamilyTrainConfig:
         r = self.refine_generations
         if isinstance(r, bool) or not isinstance(r, int) or r < 0:
             raise ValueError(f"refine_generations: got {r!r}, expected an integer >= 0")
+        w, b = self.dagger_pos_weight, self.dagger_beta
+        if isinstance(w, bool) or not isinstance(w, int | float) or not math.isfinite(w) or w <= 0:
+            raise ValueError(f"dagger_pos_weight: got {w!r}, expected a finite number > 0")
+        if isinstance(b, bool) or not isinstance(b, int | float) or not 0.0 <= b <= 1.0:
+            raise ValueError(f"dagger_beta: got {b!r}, expected a number in [0, 1]")
         self.dagger()  # each stage validates its own fields, naming them
         self.evolution(self.init or ("" if self.init_period is None else None))
 
