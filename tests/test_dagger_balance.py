@@ -1,4 +1,4 @@
-"""The family recipe's distillation balance (D65): the broadcast class's weight and the teacher's share of the
+"""The family recipe's distillation balance (D66): the broadcast class's weight and the teacher's share of the
 executed decisions in DAgger's later iterations."""
 
 import json
@@ -14,7 +14,7 @@ def test_recipe_hands_its_balance_to_the_distillation_and_keeps_the_old_defaults
     from etc_marl.learning.family_recipe import FamilyTrainConfig
 
     old = FamilyTrainConfig().dagger()
-    assert (old.pos_weight, old.beta) == (1.0, 0.0)  # the recipe as shipped before D65
+    assert (old.pos_weight, old.beta) == (1.0, 0.0)  # the recipe as shipped before D66
     new = FamilyTrainConfig(dagger_pos_weight=3.0, dagger_beta=0.5).dagger()
     assert (new.pos_weight, new.beta) == (3.0, 0.5)
     with pytest.raises(ValueError, match="dagger_pos_weight: got 0"):

@@ -62,13 +62,13 @@ class FamilyTrainConfig:
     dagger_draws: int = 12
     """training draws per DAgger iteration"""
     dagger_pos_weight: float = 1.0
-    """weight of the broadcast class in the student's logistic loss (D65; 1: unweighted, as before)"""
+    """weight of the broadcast class in the student's logistic loss (D66; 1: unweighted, as before)"""
     dagger_calibrate: bool = False
     """after each DAgger fit, move the student's decision threshold so that it broadcasts on as many of the
     pooled states as the teacher does (D66; default: log-odds 0, as before)"""
     dagger_beta: float = 0.0
     """DAgger iteration j >= 1 executes the teacher's decision with probability dagger_beta**j per decision, so the
-    visited states include the teacher's (D65; 0: the student's alone, as before)"""
+    visited states include the teacher's (D66; 0: the student's alone, as before)"""
     generations: int = 150
     """generations of the evolution strategy"""
     population: int = 8
