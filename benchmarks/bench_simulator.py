@@ -2,7 +2,7 @@
 
 DI and SS, both estimators, Theorem 1's trigger evaluated every slot (``sim.trigger()`` feeds each step),
 default substeps (4 RK4 steps per slot). One "slot" is one Δt of one episode; an agent-slot is one agent
-over one slot. Run: ``python benchmarks/bench_simulator.py [--quick] [--json] [--only {presets,b1,family,channel,soa}]``
+over one slot. Run: ``python benchmarks/bench_simulator.py [--quick] [--json] [--only {presets,b1,family,channel,soa,edges}]``
 (``b1``: B = 1 only, beside the compiled slot function's own time per call).
 
 Mixed missions (D32): B = 4096 episodes of 4096 different draws of ``di-formation-family`` with N fixed to 6
@@ -20,6 +20,11 @@ configuration in turn, twice (``--only channel``), with the machine's load avera
 Episodes innermost (D56, ``--only soa``): the SoA slot of ``etc_marl.core.kernels_soa`` against the present kernel
 on the same batches (di-formation, both estimators, B = 256, 1024, 4096, serial and threaded), alternately, with
 the ratio of the same run.
+
+Per-edge estimates with the SoA slots (D60, ``--only edges``): DI di-formation, both estimators, B = 1, 64, 4096,
+serial and threaded: shared, per-edge over the perfect channel, per-edge over 30 % Bernoulli loss (with the SoA
+slot where the batch qualifies) and the last on the present per-edge kernel, in turn, each row's wall-clock and CPU
+time per agent-slot as a ratio to shared in the same run, with the load.
 
 Targets (issue 2): DI, accurate estimator, B = 4096: ≥ 5 M agent-slots/s; B = 1: ≥ 20 000 episode-slots/s.
 Scenario families: a mixed batch costs at most 10 % more per agent-slot than a single-scenario batch.
@@ -55,7 +60,7 @@ def measure(
     False: the present kernel even where the SoA slot (kernels_soa, D56) would run."""
     sim = BatchSimulator(scenario, B, per_edge=per_edge, parallel=parallel)
     if not soa:
-        sim._soa = None  # the simulator's switch to the SoA slot (None: never tried)
+        sim._soa = sim._soa_edges = None  # the simulator's switches to the SoA slots (None: never tried)
     sim.reset(seed=0)
     sim.step(sim.trigger())  # compile / warm up
     episode_slots = 0  # slots of running episodes only
@@ -223,6 +228,48 @@ def channel_rows(min_s: float, repeats: int) -> list[dict]:
     return rows
 
 
+def edge_soa_rows(min_s: float, repeats: int) -> list[dict]:
+    """Per-edge estimates against the shared ones at N = 6 with the SoA slots where they run (D56, D60): DI
+    di-formation with both estimators, B = 1, 64, 4096, serial and threaded; shared, per-edge over the perfect
+    channel (``per_edge=True``), per-edge over 30 % Bernoulli loss, and the latter on the present per-edge kernel
+    (no SoA), measured in turn ``repeats`` times; the ratios are per agent-slot, wall clock and CPU, to shared."""
+    rows = []
+    for est in ("accurate", "constant"):
+        base = preset("di-formation").replace(estimator=est)
+        lossy = base.replace(channel={"kind": "bernoulli", "p_loss": 0.3})
+        runs = [
+            ("shared", base, None, True),
+            ("per-edge (perfect)", base, True, True),
+            ("per-edge (30 % loss)", lossy, None, True),
+            ("per-edge (30 % loss) present", lossy, None, False),
+        ]
+        for parallel in (False, True):
+            for B in (1, 64, 4096):
+                got: dict[str, list[dict]] = {label: [] for label, *_ in runs}
+                for _ in range(repeats):
+                    for label, sc, pe, use in runs:
+                        r = measure(sc, B, min_s, per_edge=pe, parallel=parallel, soa=use)
+                        got[label].append(dict(r, load=os.getloadavg()[0]))
+                wall = {k: float(np.mean([1.0 / r["agent_slots_per_s"] for r in rs])) for k, rs in got.items()}
+                cpu = {k: float(np.mean([r["cpu_us_per_agent_slot"] for r in rs])) for k, rs in got.items()}
+                for label, rs in got.items():
+                    rows.append(
+                        dict(
+                            label=label,
+                            B=B,
+                            model="DI",
+                            estimator=est,
+                            parallel=parallel,
+                            agent_slots_per_s=1.0 / wall[label],
+                            cpu_us_per_agent_slot=cpu[label],
+                            wall_ratio_vs_shared=wall[label] / wall["shared"],
+                            cpu_ratio_vs_shared=cpu[label] / cpu["shared"],
+                            load=float(np.mean([r["load"] for r in rs])),
+                        )
+                    )
+    return rows
+
+
 def soa_rows(min_s: float, repeats: int) -> list[dict]:
     """The SoA slot (episodes innermost, kernels_soa, D56) against the present kernel on the same batches, DI
     di-formation with both estimators at B = 256, 1024, 4096, serial and threaded, alternately ``repeats`` times."""
@@ -261,7 +308,7 @@ def main() -> None:
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument(
         "--only",
-        choices=("presets", "b1", "family", "channel", "soa"),
+        choices=("presets", "b1", "family", "channel", "soa", "edges"),
         help="run one of the parts (b1: the presets at B = 1 only, with the compiled slot function's own time)",
     )
     ap.add_argument(
@@ -305,6 +352,17 @@ def main() -> None:
                 flush=True,
             )
         rows += srows
+    if args.only in (None, "edges"):
+        erows = edge_soa_rows(min_s, 1 if args.quick else 2)
+        for r in erows if not args.json else ():
+            kind = "threaded" if r["parallel"] else "serial  "
+            print(
+                f"DI {r['estimator']:9s} B={r['B']:5d} {kind} {r['label']:29s} agent-slots/s "
+                f"{r['agent_slots_per_s']:>12,.0f}  ({r['wall_ratio_vs_shared']:.2f}× shared wall, "
+                f"{r['cpu_ratio_vs_shared']:.2f}× CPU)  load {r['load']:.1f}",
+                flush=True,
+            )
+        rows += erows
     if args.only in (None, "channel"):
         chan = channel_rows(min_s, 1 if args.quick else 2)
         for r in chan if not args.json else ():

@@ -76,6 +76,32 @@ def _same(a, b):
     return a == b and (a != 0.0 or math.copysign(1.0, a) == math.copysign(1.0, b))
 
 
+@njit(cache=True, _nrt=False)
+def take_arrival(edges, b, e, QH, TH, p):
+    """Edge e of episode b takes the message the channel delivers to it in this slot, if any (Edges.arrive): its
+    estimate columns [QH, S) and the θ̄ of its message from Edges.content (eq. 22 on one edge)."""
+    if edges.arrive[b, e]:
+        XE = edges.X[b]
+        thm_e = edges.theta_msg[b]
+        for k in range(QH):
+            XE[e, QH + k] = edges.content[b, e, k]
+        for k in range(p):
+            thm_e[e, k] = edges.content[b, e, TH + k]
+
+
+@njit(cache=True, _nrt=False)
+def holds_self(XE, thm_e, e, Xb, thm, j, QH, p):
+    """Whether edge e's estimate (XE [M, S], thm_e [M, p]) is bit-equal to its sender j's self-estimate (Xb
+    [N, S], thm [N, p]): the same start, hence the same estimate all slot long."""
+    for k in range(QH, XE.shape[1]):
+        if not _same(XE[e, k], Xb[j, k]):
+            return False
+    for k in range(p):
+        if not _same(thm_e[e, k], thm[j, k]):
+            return False
+    return True
+
+
 # -- the slot's steps --------------------------------------------------------------------------------------
 def deliver(edges, b, Xb, thm, estages, canon, graph, QH, TH, p):
     """Reset the per-edge estimates the channel delivers to in this slot (Edges.arrive, Edges.content), then
@@ -102,23 +128,9 @@ def _deliver(edges, b, Xb, thm, estages, canon, graph, QH, TH, p):
         nbr_idx = graph.nbr_idx
         count = 0
         for e in range(graph.nbr_ptr[graph.nbr_ptr.shape[0] - 1]):
-            if edges.arrive[b, e]:
-                for k in range(QH):
-                    XE[e, QH + k] = edges.content[b, e, k]
-                for k in range(p):
-                    thm_e[e, k] = edges.content[b, e, TH + k]
+            take_arrival(edges, b, e, QH, TH, p)
             j = nbr_idx[e]
-            same = True
-            for k in range(QH, S):
-                if not _same(XE[e, k], Xb[j, k]):
-                    same = False
-                    break
-            if same:
-                for k in range(p):
-                    if not _same(thm_e[e, k], thm[j, k]):
-                        same = False
-                        break
-            if same:
+            if holds_self(XE, thm_e, e, Xb, thm, j, QH, p):
                 canon[e] = SELF
                 continue
             c = e

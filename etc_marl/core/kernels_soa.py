@@ -39,11 +39,12 @@ from typing import NamedTuple
 import numpy as np
 from numba import config, get_thread_id, njit, prange
 
+from etc_marl.core import edges as edge_ops
 from etc_marl.core import kernels as kn
 from etc_marl.core import threads, vec3
 from etc_marl.core.estimators import ACCURATE
 from etc_marl.core.formation import Graphs, episode_graph
-from etc_marl.core.kernel_args import Episodes, Missions, Outputs, Params, Perturbations
+from etc_marl.core.kernel_args import Edges, Episodes, Missions, Outputs, Params, Perturbations
 from etc_marl.core.layout import LHS1, LHS2, RHS1, RHS2
 from etc_marl.core.reference import FORMATION_ONLY, MANOEUVRE, OMEGA, POSITION, VELOCITY, reference3
 from etc_marl.models import DI
@@ -208,9 +209,11 @@ def _target3(W, i, q1s, l):
 
 
 @njit(cache=True, _nrt=False, error_model="numpy")
-def _gradient_sums(Z, W, i, nbr_ptr, nbr_idx, nbr_w, k0):
+def _gradient_sums(Z, W, i, nbr_ptr, nbr_idx, nbr_w, k0, EZ, rows):
     """Rows G … G + 3 = (ḡ_i, ḡ̇_i) of each lane (formation.formation_gradient_bar, n = 2): k₀ ε_i, then the
-    neighbours' terms added in CSR order; each lane its own sums."""
+    neighbours' terms added in CSR order; each lane its own sums. Agent i's estimate of neighbour j (CSR entry e)
+    is agent j's row of Z (shared estimates: EZ, rows None; or an edge of the chunk's SELF, edges.neighbour), else
+    row e of the per-edge estimates EZ (the same stage)."""
     for l in range(LANES):
         qi = (Z[_z(i, Q, l)], Z[_z(i, Q + 1, l)], 0.0)
         qdi = (Z[_z(i, QD, l)], Z[_z(i, QD + 1, l)], 0.0)
@@ -225,13 +228,14 @@ def _gradient_sums(Z, W, i, nbr_ptr, nbr_idx, nbr_w, k0):
     for e in range(nbr_ptr[i], nbr_ptr[i + 1]):
         j = nbr_idx[e]
         w = nbr_w[e]
+        src, r = edge_ops.neighbour(EZ, Z, rows, e, j)
         for l in range(LANES):
-            W[_w(G, l)] += w * (Z[_z(i, Q, l)] - Z[_z(j, QH, l)] - (W[_a(i, OFF, l)] - W[_a(j, OFF, l)]))
+            W[_w(G, l)] += w * (Z[_z(i, Q, l)] - src[_z(r, QH, l)] - (W[_a(i, OFF, l)] - W[_a(j, OFF, l)]))
             W[_w(G + 1, l)] += w * (
-                Z[_z(i, Q + 1, l)] - Z[_z(j, QH + 1, l)] - (W[_a(i, OFF + 1, l)] - W[_a(j, OFF + 1, l)])
+                Z[_z(i, Q + 1, l)] - src[_z(r, QH + 1, l)] - (W[_a(i, OFF + 1, l)] - W[_a(j, OFF + 1, l)])
             )
-            W[_w(G + 2, l)] += w * (Z[_z(i, QD, l)] - Z[_z(j, QHD, l)])
-            W[_w(G + 3, l)] += w * (Z[_z(i, QD + 1, l)] - Z[_z(j, QHD + 1, l)])
+            W[_w(G + 2, l)] += w * (Z[_z(i, QD, l)] - src[_z(r, QHD, l)])
+            W[_w(G + 3, l)] += w * (Z[_z(i, QD + 1, l)] - src[_z(r, QHD + 1, l)])
 
 
 @njit(cache=True, _nrt=False, inline="always")
@@ -250,15 +254,71 @@ def _agent_terms(Z, W, i, l, k0, kp):
     return qi, qdi, qs, qsd, qsdd, gb, sb, pb, pbd
 
 
+@njit(cache=True, _nrt=False, inline="always")
+def _estimator_rates(Z, dZ, r, l, qs, qsd, qsdd, inv_th1, th2, prm):
+    """Lane l's rates of the estimate in row r of Z (an agent's self-estimate or an edge's estimate, the same
+    columns [QH, S)) into dZ: estimators.accurate_estimator_rhs with the DI's model (M̂ = θ̄₁ I of the message,
+    inv_th1 = 1.0/θ̄₁, th2 = θ̄₂) for the estimate of an agent whose target is qs; D10's constant one held."""
+    if prm.estimator == ACCURATE:
+        kp, kg, ks, k0, gamma = prm.kp, prm.kg, prm.ks, prm.k0, prm.gamma
+        qh = (Z[_z(r, QH, l)], Z[_z(r, QH + 1, l)], 0.0)
+        qhd = (Z[_z(r, QHD, l)], Z[_z(r, QHD + 1, l)], 0.0)
+        dZ[_z(r, QH, l)] = qhd[0]
+        dZ[_z(r, QH + 1, l)] = qhd[1]
+        c = kp * k0
+        eh = vec3.sub(qh, qs)
+        ehd = vec3.sub(qhd, qsd)
+        mh = vec3.sub(vec3.scale(c, eh), qsd)
+        mhd = vec3.sub(vec3.scale(c, ehd), qsdd)
+        nh = vec3.norm(qhd)
+        y_theta = vec3.add(vec3.scale(Z[_z(r, THH, l)], mhd), vec3.scale(Z[_z(r, THH + 1, l)] * nh, mh))
+        sh = vec3.axpy(c, eh, ehd)
+        tau_hat = vec3.sub(vec3.sub(vec3.scale(-ks, sh), vec3.scale(kg * k0, eh)), y_theta)
+        cq = vec3.scale(th2 * nh, qhd)
+        acc = vec3.scale(inv_th1, vec3.sub(tau_hat, cq))
+        dZ[_z(r, QHD, l)] = acc[0]
+        dZ[_z(r, QHD + 1, l)] = acc[1]
+        if gamma == 0.0:
+            dZ[_z(r, THH, l)] = 0.0
+            dZ[_z(r, THH + 1, l)] = 0.0
+        else:
+            a0 = 0.0
+            a0 += mhd[0] * sh[0]
+            a0 += mhd[1] * sh[1]
+            a1 = 0.0
+            a1 += nh * mh[0] * sh[0]
+            a1 += nh * mh[1] * sh[1]
+            dZ[_z(r, THH, l)] = gamma * a0
+            dZ[_z(r, THH + 1, l)] = gamma * a1
+    else:  # constant estimator: q̂, q̂̇, θ̂ held (D10)
+        for k in range(QH, S):
+            dZ[_z(r, k, l)] = 0.0
+
+
 @njit(cache=True, _nrt=False, error_model="numpy")
-def _rhs(Z, dZ, W, N, t, q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm):
-    """dZ = dX/dt of the chunk's lanes at time t (kernels._rhs for the double integrator, shared estimates):
-    the closed loop (eqs. (1), (19), (20)) and the estimators (eq. (21) or D10's constant one)."""
+def _edge_rates(EZ, dEZ, EW, rows, W, M, nbr_idx, prm):
+    """dEZ = the rates of the chunk's per-edge estimates EZ that it computes (rows[e] = e: some lane's edge e does
+    not hold its sender's self-estimate; edges.rates): receiver i's estimate of sender j runs j's estimator from
+    the θ̄ of the last message edge e took (rows EM of the edge data EW). The reference rows are _rhs's."""
+    for e in range(M):
+        if rows[e] == edge_ops.SELF:
+            continue
+        j = nbr_idx[e]
+        for l in range(LANES):
+            q1s, qsd, qsdd = _ref3(W, l)
+            qs = _target3(W, j, q1s, l)  # the sender's q_j*
+            _estimator_rates(EZ, dEZ, e, l, qs, qsd, qsdd, EW[_e(e, 0, l)], EW[_e(e, 1, l)], prm)
+
+
+@njit(cache=True, _nrt=False, error_model="numpy")
+def _rhs(Z, dZ, W, N, t, q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm, EZ, dEZ, EW, rows):
+    """dZ = dX/dt of the chunk's lanes at time t (kernels._rhs for the double integrator): the closed loop
+    (eqs. (1), (19), (20)) and the estimators (eq. (21) or D10's constant one); with per-edge estimates (D38; EZ,
+    dEZ, EW, rows None on the shared path) also the rates dEZ of the edges the chunk computes (_edge_rates)."""
     kp, kg, ks, k0, gamma = prm.kp, prm.kg, prm.ks, prm.k0, prm.gamma
-    accurate = prm.estimator == ACCURATE
     _reference_lanes(prm, t, q1s0, b0, L, W)
     for i in range(N):
-        _gradient_sums(Z, W, i, nbr_ptr, nbr_idx, nbr_w, k0)
+        _gradient_sums(Z, W, i, nbr_ptr, nbr_idx, nbr_w, k0, EZ, rows)
         for l in range(LANES):
             qi, qdi, qs, qsd, qsdd, gb, sb, pb, pbd = _agent_terms(Z, W, i, l, k0, kp)
             # τ_i (control.control_input with the DI's M̄ = θ̄₁ I, C̄ = θ̄₂ ‖q̇‖ I)
@@ -285,45 +345,17 @@ def _rhs(Z, dZ, W, N, t, q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm):
                 a1 += nv * pb[1] * sb[1]
                 dZ[_z(i, TH, l)] = gamma * a0
                 dZ[_z(i, TH + 1, l)] = gamma * a1
-            if accurate:  # estimators.accurate_estimator_rhs with the DI's model
-                qh = (Z[_z(i, QH, l)], Z[_z(i, QH + 1, l)], 0.0)
-                qhd = (Z[_z(i, QHD, l)], Z[_z(i, QHD + 1, l)], 0.0)
-                dZ[_z(i, QH, l)] = qhd[0]
-                dZ[_z(i, QH + 1, l)] = qhd[1]
-                c = kp * k0
-                eh = vec3.sub(qh, qs)
-                ehd = vec3.sub(qhd, qsd)
-                mh = vec3.sub(vec3.scale(c, eh), qsd)
-                mhd = vec3.sub(vec3.scale(c, ehd), qsdd)
-                nh = vec3.norm(qhd)
-                y_theta = vec3.add(vec3.scale(Z[_z(i, THH, l)], mhd), vec3.scale(Z[_z(i, THH + 1, l)] * nh, mh))
-                sh = vec3.axpy(c, eh, ehd)
-                tau_hat = vec3.sub(vec3.sub(vec3.scale(-ks, sh), vec3.scale(kg * k0, eh)), y_theta)
-                cq = vec3.scale(W[_a(i, THM + 1, l)] * nh, qhd)
-                acc = vec3.scale(W[_a(i, THM, l)], vec3.sub(tau_hat, cq))  # the row holds 1.0/θ̄₁
-                dZ[_z(i, QHD, l)] = acc[0]
-                dZ[_z(i, QHD + 1, l)] = acc[1]
-                if gamma == 0.0:
-                    dZ[_z(i, THH, l)] = 0.0
-                    dZ[_z(i, THH + 1, l)] = 0.0
-                else:
-                    a0 = 0.0
-                    a0 += mhd[0] * sh[0]
-                    a0 += mhd[1] * sh[1]
-                    a1 = 0.0
-                    a1 += nh * mh[0] * sh[0]
-                    a1 += nh * mh[1] * sh[1]
-                    dZ[_z(i, THH, l)] = gamma * a0
-                    dZ[_z(i, THH + 1, l)] = gamma * a1
-            else:  # constant estimator: q̂, q̂̇, θ̂ held (D10)
-                for k in range(QH, S):
-                    dZ[_z(i, k, l)] = 0.0
+            # the self-estimate q̂_i^i (the row THM holds 1.0/θ̄₁ of i's last message)
+            _estimator_rates(Z, dZ, i, l, qs, qsd, qsdd, W[_a(i, THM, l)], W[_a(i, THM + 1, l)], prm)
+    if rows is not None:
+        _edge_rates(EZ, dEZ, EW, rows, W, nbr_ptr[N], nbr_idx, prm)
 
 
 @njit(cache=True, _nrt=False, error_model="numpy")
-def _observe(Z, W, N, L, t, q1s0, b0, graph, tmin, tmax, prm, out):
+def _observe(Z, W, N, L, t, q1s0, b0, graph, tmin, tmax, prm, out, EZ, rows):
     """P, ‖ε₀‖, ḡ, s̄ and Theorem 1's sides of the chunk's lanes at time t into out's rows b0 … b0 + L − 1
-    (kernels._observe_episode and triggering.trigger_sides for the double integrator)."""
+    (kernels._observe_episode and triggering.trigger_sides for the double integrator); the neighbours'
+    estimates read as in _gradient_sums (EZ, rows None: the shared ones)."""
     kp, kg, ks, k0, b, kM, kC = prm.kp, prm.kg, prm.ks, prm.k0, prm.b, prm.kM, prm.kC
     alpha_M, eta, eta2 = graph.alpha_M, prm.eta, prm.eta2
     nbr_ptr, nbr_idx, nbr_w = graph.nbr_ptr, graph.nbr_idx, graph.nbr_w
@@ -351,15 +383,15 @@ def _observe(Z, W, N, L, t, q1s0, b0, graph, tmin, tmax, prm, out):
     ke = ks * kp * kp + kg * kp + kg / b
     aM2 = alpha_M * alpha_M
     for i in range(N):
-        _gradient_sums(Z, W, i, nbr_ptr, nbr_idx, nbr_w, k0)
-        # Σ_j k_ji (‖q̂̇_j‖ + η₂)² in CSR order
+        _gradient_sums(Z, W, i, nbr_ptr, nbr_idx, nbr_w, k0, EZ, rows)
+        # Σ_j k_ji (‖q̂̇_j^i‖ + η₂)² in CSR order
         for l in range(LANES):
             W[_w(SK, l)] = 0.0
         for e_ in range(nbr_ptr[i], nbr_ptr[i + 1]):
-            j = nbr_idx[e_]
+            src, r = edge_ops.neighbour(EZ, Z, rows, e_, nbr_idx[e_])
             w = nbr_w[e_]
             for l in range(LANES):
-                av = vec3.norm((Z[_z(j, QHD, l)], Z[_z(j, QHD + 1, l)], 0.0)) + eta2
+                av = vec3.norm((src[_z(r, QHD, l)], src[_z(r, QHD + 1, l)], 0.0)) + eta2
                 W[_w(SK, l)] += w * av * av
         for l in range(L):
             qi, qdi, qs, qsd, qsdd, gb, sb, pb, pbd = _agent_terms(Z, W, i, l, k0, kp)
@@ -405,10 +437,134 @@ def _observe(Z, W, N, L, t, q1s0, b0, graph, tmin, tmax, prm, out):
             sides[bb, i, RHS2] = vec3.norm(qhdi) + eta2
 
 
+# -- the per-edge estimates of a chunk (D38, D60) ----------------------------------------------------------
+# Edge e's estimate in lane l sits at _z(e, k, l) of the edge stages (agent-major layout with M rows; only the
+# estimate columns [QH, S) are used), the 1/θ̄₁ and θ̄₂ of its last message at _e(e, 0 or 1, l) of the edge data.
+# rows [M] (EdgeSoAScratch.rows) says per chunk which edges it computes: SELF (edges.SELF) when edge e holds its
+# sender's self-estimate in every lane (it then reads the agents' rows, as in the present kernel), else e. A
+# computed edge computes every lane, also those where it holds the self-estimate: the same start, the same
+# arithmetic, so the same bits as the self-estimate (edges module docstring); which is also why the present
+# kernel's sharing of one estimate between edges of one message (canonical edges) needs no counterpart here.
+@njit(cache=True, _nrt=False, inline="always")
+def _e(e, c, l):
+    """Index of edge e's row c (0: 1/θ̄₁, 1: θ̄₂ of its last message), lane l, in the edge data."""
+    return np.uint64((2 * e + c) * LANES + l)
+
+
+class EdgeSoAScratch(NamedTuple):
+    """Work space of the per-edge SoA slot, one set per thread, beside the SoAScratch (M: the per-edge width)."""
+
+    stages: np.ndarray  # [W, 7, M·S·LANES] float64: the edges' estimates, x(t₀), the trial state, k₁ … k₄
+    data: np.ndarray  # [W, 2·M·LANES] float64: 1/θ̄₁ and θ̄₂ of each edge's last message, per lane
+    rows: np.ndarray  # [W, M] int64: SELF or e, the chunk's edges (above)
+
+
+def empty_edge_scratch(M: int) -> EdgeSoAScratch:
+    """Per-edge SoA scratch for M rows of per-edge estimates (Edges.X's width), one set per thread."""
+    W = max(1, config.NUMBA_NUM_THREADS)
+    M = max(1, M)
+    return EdgeSoAScratch(
+        stages=np.zeros((W, N_STAGE, M * S * LANES)),
+        data=np.zeros((W, 2 * M * LANES)),
+        rows=np.zeros((W, M), dtype=np.int64),
+    )
+
+
 @njit(cache=True, _nrt=False, error_model="numpy")
-def _chunk_slot(b0, L, w, ep, broadcast, dist, msn, graph, prm, scr, out):
+def _edges_in(b0, L, edges, ep, nbr_idx, M, EZ, EW, rows):
+    """Deliver the channel's messages of the slot to the chunk's edges (edges.take_arrival, after the agents'
+    own resets), find the edges it computes (rows) and take their estimates and messages' θ̄ in."""
+    for e in range(M):
+        rows[e] = edge_ops.SELF
+    for l in range(L):
+        b = b0 + l
+        XE = edges.X[b]
+        thm_e = edges.theta_msg[b]
+        for e in range(M):
+            edge_ops.take_arrival(edges, b, e, QH, TH, p)
+            if rows[e] == edge_ops.SELF:
+                if not edge_ops.holds_self(XE, thm_e, e, ep.X[b], ep.theta_msg[b], nbr_idx[e], QH, p):
+                    rows[e] = e
+    for l in range(LANES):
+        b = b0 + l if l < L else b0
+        XE = edges.X[b]
+        thm_e = edges.theta_msg[b]
+        for e in range(M):
+            if rows[e] != edge_ops.SELF:
+                for k in range(QH, S):
+                    EZ[_z(e, k, l)] = XE[e, k]
+                EW[_e(e, 0, l)] = 1.0 / thm_e[e, 0]  # the present kernel's mass_div: 1.0/θ̄₁, then the product
+                EW[_e(e, 1, l)] = thm_e[e, 1]
+
+
+@njit(cache=True, _nrt=False, error_model="numpy")
+def _edges_combine(dst, a, kk, c, rows, M):
+    """dst = a + c·kk over the computed edges' estimate columns (an RK4 trial state, as edges.trial)."""
+    for e in range(M):
+        if rows[e] != edge_ops.SELF:
+            for k in range(QH, S):
+                for l in range(LANES):
+                    f = _z(e, k, l)
+                    dst[f] = a[f] + c * kk[f]
+
+
+@njit(cache=True, _nrt=False, error_model="numpy")
+def _edges_advance(EZ, k1, k2, k3, k4, h, rows, M):
+    """EZ += h/6 (k₁ + 2k₂ + 2k₃ + k₄) over the computed edges (edges.advance: the agents' combination)."""
+    for e in range(M):
+        if rows[e] != edge_ops.SELF:
+            for k in range(QH, S):
+                for l in range(LANES):
+                    f = _z(e, k, l)
+                    EZ[f] += h / 6.0 * (k1[f] + 2.0 * k2[f] + 2.0 * k3[f] + k4[f])
+
+
+@njit(cache=True, _nrt=False, error_model="numpy")
+def _edges_copy(dst, src, rows, M):
+    """dst = src over the computed edges' estimate columns (x(t₀) of the slot)."""
+    for e in range(M):
+        if rows[e] != edge_ops.SELF:
+            for k in range(QH, S):
+                for l in range(LANES):
+                    dst[_z(e, k, l)] = src[_z(e, k, l)]
+
+
+@njit(cache=True, _nrt=False, error_model="numpy")
+def _edges_bad(EZ, rows, M, L, bound, bad):
+    """Flag the lanes where a computed edge's estimate is not finite or beyond ``bound`` (edges.out_of_bound)."""
+    for e in range(M):
+        if rows[e] != edge_ops.SELF:
+            for k in range(QH, S):
+                for l in range(L):
+                    if not (abs(EZ[_z(e, k, l)]) <= bound):  # also catches NaN
+                        bad[l] = True
+
+
+@njit(cache=True, _nrt=False)
+def _edges_out(b0, L, edges, Z, EZ, ex0, rows, M, nbr_idx, bad):
+    """The slot's end of the chunk's edges: a bad lane's edges go back to x(t₀) (edges.restore); then every edge's
+    row of Edges.X takes its estimate, its sender's self-estimate for a SELF edge (edges.finish; in a bad lane Z is
+    x(t₀), bit-equal to the edge's start)."""
+    for l in range(L):
+        if bad[l]:
+            for e in range(M):
+                if rows[e] != edge_ops.SELF:
+                    for k in range(QH, S):
+                        EZ[_z(e, k, l)] = ex0[_z(e, k, l)]
+    for l in range(L):
+        XE = edges.X[b0 + l]
+        for e in range(M):
+            src, r = edge_ops.neighbour(EZ, Z, rows, e, nbr_idx[e])
+            for k in range(QH, S):
+                XE[e, k] = src[_z(r, k, l)]
+
+
+@njit(cache=True, _nrt=False, error_model="numpy")
+def _chunk_slot(b0, L, w, ep, broadcast, dist, msn, graph, prm, scr, out, edges, escr):
     """One slot of episodes b0 … b0 + L − 1 (L ≤ LANES) on thread w: kernels._episode_slot, lanes innermost.
-    Lanes past L (the last chunk's padding) compute lane 0's episode again and are never written back."""
+    Lanes past L (the last chunk's padding) compute lane 0's episode again and are never written back. edges,
+    escr: the Edges and the EdgeSoAScratch of per-edge estimates (D38, D60), or None (shared estimates: every
+    per-edge step below is pruned at compile time)."""
     X = ep.X
     N = X.shape[1]
     slot = ep.slots[b0]  # one clock (qualifies)
@@ -424,11 +580,27 @@ def _chunk_slot(b0, L, w, ep, broadcast, dist, msn, graph, prm, scr, out):
     k4 = st[K4]
     W = scr.lanes[w]
     bad = scr.bad[w]
+    M = graph.nbr_ptr[N]
     # deliver the slot's messages (eq. 22) in the episodes' own rows, then take the chunk in: state, the messages'
     # θ̄, offsets, true θ, the slot's perturbation (held over the slot, D6)
     for l in range(L):
         b = b0 + l
         kn.deliver_messages(b, X[b], ep.theta_msg[b], broadcast, out, slot, QH, TH, p)
+    if edges is None:
+        EZ = ex0 = ext = ek1 = ek2 = ek3 = ek4 = EW = rows = None
+    else:
+        est = escr.stages[w]
+        EZ = est[ZC]
+        ex0 = est[X0]
+        ext = est[XT]
+        ek1 = est[K1]
+        ek2 = est[K2]
+        ek3 = est[K3]
+        ek4 = est[K4]
+        EW = escr.data[w]
+        rows = escr.rows[w]
+        _edges_in(b0, L, edges, ep, graph.nbr_idx, M, EZ, EW, rows)
+        _edges_copy(ex0, EZ, rows, M)
     for l in range(LANES):
         b = b0 + l if l < L else b0
         Xb = X[b]
@@ -456,18 +628,26 @@ def _chunk_slot(b0, L, w, ep, broadcast, dist, msn, graph, prm, scr, out):
     nbr_ptr, nbr_idx, nbr_w = graph.nbr_ptr, graph.nbr_idx, graph.nbr_w
     for s_ in range(prm.substeps):
         t = t0 + s_ * h
-        _rhs(Z, k1, W, N, t, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm)
+        _rhs(Z, k1, W, N, t, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm, EZ, ek1, EW, rows)
         for f in range(F):
             xt[f] = Z[f] + 0.5 * h * k1[f]
-        _rhs(xt, k2, W, N, t + 0.5 * h, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm)
+        if edges is not None:
+            _edges_combine(ext, EZ, ek1, 0.5 * h, rows, M)
+        _rhs(xt, k2, W, N, t + 0.5 * h, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm, ext, ek2, EW, rows)
         for f in range(F):
             xt[f] = Z[f] + 0.5 * h * k2[f]
-        _rhs(xt, k3, W, N, t + 0.5 * h, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm)
+        if edges is not None:
+            _edges_combine(ext, EZ, ek2, 0.5 * h, rows, M)
+        _rhs(xt, k3, W, N, t + 0.5 * h, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm, ext, ek3, EW, rows)
         for f in range(F):
             xt[f] = Z[f] + h * k3[f]
-        _rhs(xt, k4, W, N, t + h, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm)
+        if edges is not None:
+            _edges_combine(ext, EZ, ek3, h, rows, M)
+        _rhs(xt, k4, W, N, t + h, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm, ext, ek4, EW, rows)
         for f in range(F):
             Z[f] += h / 6.0 * (k1[f] + 2.0 * k2[f] + 2.0 * k3[f] + k4[f])
+        if edges is not None:
+            _edges_advance(EZ, ek1, ek2, ek3, ek4, h, rows, M)
         if prm.projection:  # θ̄ kept in A4's box (D28): kernels._project_onto_box
             for i in range(N):
                 for m in range(p):
@@ -486,6 +666,8 @@ def _chunk_slot(b0, L, w, ep, broadcast, dist, msn, graph, prm, scr, out):
             for l in range(L):
                 if not (abs(Z[_z(i, k, l)]) <= prm.bound):  # also catches NaN
                     bad[l] = True
+    if edges is not None:  # the edges' bound joins the agents' (kernels._episode_slot), before any restore
+        _edges_bad(EZ, rows, M, L, prm.bound, bad)
     for l in range(L):
         if bad[l]:  # put back to x(t₀) (D21)
             for i in range(N):
@@ -497,13 +679,18 @@ def _chunk_slot(b0, L, w, ep, broadcast, dist, msn, graph, prm, scr, out):
         for i in range(N):
             for k in range(S):
                 Xb[i, k] = Z[_z(i, k, l)]
-    _observe(Z, W, N, L, t1, ep.q1s0, b0, graph, msn.theta_min, msn.theta_max, prm, out)
+    if edges is not None:
+        _edges_out(b0, L, edges, Z, EZ, ex0, rows, M, nbr_idx, bad)
+    _observe(Z, W, N, L, t1, ep.q1s0, b0, graph, msn.theta_min, msn.theta_max, prm, out, EZ, rows)
     for l in range(L):
         b = b0 + l
         if bad[l]:  # its outputs at t₀, by the present kernel's own observation
             out.diverged[b] = True
             agents = kn._episode_agents(msn, b)
-            kn._observe_episode(b, X[b], None, None, t0, ep.q1s0, agents, graph, prm, scr.Y[w], out, DI)
+            if edges is None:
+                kn._observe_episode(b, X[b], None, None, t0, ep.q1s0, agents, graph, prm, scr.Y[w], out, DI)
+            else:
+                kn._observe_episode(b, X[b], edges.X[b], edges.rows, t0, ep.q1s0, agents, graph, prm, scr.Y[w], out, DI)
         sides = out.sides[b]
         for i in range(N):
             out.ctc[b, i] = (not bad[l]) and (sides[i, LHS1] <= sides[i, RHS1] or sides[i, LHS2] >= sides[i, RHS2])
@@ -528,7 +715,7 @@ def slot_serial(episodes, broadcast, active, perturbations, missions, graphs, pa
     B = ep.X.shape[0]
     for c in range((B + LANES - 1) // LANES):
         b0 = c * LANES
-        _chunk_slot(b0, min(LANES, B - b0), 0, ep, broadcast, dist, msn, graph, prm, scr, out)
+        _chunk_slot(b0, min(LANES, B - b0), 0, ep, broadcast, dist, msn, graph, prm, scr, out, None, None)
     return True
 
 
@@ -548,7 +735,59 @@ def slot_parallel(episodes, broadcast, active, perturbations, missions, graphs, 
     B = ep.X.shape[0]
     for c in prange((B + LANES - 1) // LANES):
         b0 = c * LANES
-        _chunk_slot(b0, min(LANES, B - b0), get_thread_id(), ep, broadcast, dist, msn, graph, prm, scr, out)
+        w = get_thread_id()
+        _chunk_slot(b0, min(LANES, B - b0), w, ep, broadcast, dist, msn, graph, prm, scr, out, None, None)
+    return True
+
+
+# The per-edge estimates' entry points (D38, D60): as the two above, with the EdgeSoAScratch and the Edges last.
+@njit(cache=True, _nrt=False)
+def slot_serial_edges(
+    episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs, edge_scratch, edges
+):
+    """:func:`slot_serial` with one estimate per directed edge (kernels.slot_serial_edges_di's slot, lanes
+    innermost); ``edge_scratch`` an EdgeSoAScratch of the Edges' width, ``edges`` the Edges, as plain tuples."""
+    ep = Episodes(*episodes)
+    dist = Perturbations(*perturbations)
+    msn = Missions(*missions)
+    grs = Graphs(*graphs)
+    prm = Params(*params)
+    scr = SoAScratch(*scratch)
+    out = Outputs(*outputs)
+    escr = EdgeSoAScratch(*edge_scratch)
+    edg = Edges(*edges)
+    if not qualifies(ep, active, out, grs, prm):
+        return False
+    graph = episode_graph(grs, 0)
+    B = ep.X.shape[0]
+    for c in range((B + LANES - 1) // LANES):
+        b0 = c * LANES
+        _chunk_slot(b0, min(LANES, B - b0), 0, ep, broadcast, dist, msn, graph, prm, scr, out, edg, escr)
+    return True
+
+
+@njit(cache=True, _nrt=False, parallel=True)
+def slot_parallel_edges(
+    episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs, edge_scratch, edges
+):
+    """As :func:`slot_serial_edges`, the chunks spread over threads with ``prange``."""
+    ep = Episodes(*episodes)
+    dist = Perturbations(*perturbations)
+    msn = Missions(*missions)
+    grs = Graphs(*graphs)
+    prm = Params(*params)
+    scr = SoAScratch(*scratch)
+    out = Outputs(*outputs)
+    escr = EdgeSoAScratch(*edge_scratch)
+    edg = Edges(*edges)
+    if not qualifies(ep, active, out, grs, prm):
+        return False
+    graph = episode_graph(grs, 0)
+    B = ep.X.shape[0]
+    for c in prange((B + LANES - 1) // LANES):
+        b0 = c * LANES
+        w = get_thread_id()
+        _chunk_slot(b0, min(LANES, B - b0), w, ep, broadcast, dist, msn, graph, prm, scr, out, edg, escr)
     return True
 
 
@@ -557,12 +796,14 @@ def slot_parallel(episodes, broadcast, active, perturbations, missions, graphs, 
 SOA_MIN_B = LANES // 2
 
 
-def slot_kernel(model: int, num_episodes: int, parallel: bool):
+def slot_kernel(model: int, num_episodes: int, parallel: bool, per_edge: bool = False):
     """The SoA entry point a batch of ``num_episodes`` episodes of model id ``model`` tries each slot (D56), called
-    as :func:`slot_serial` (the threaded one through etc_marl.core.threads); None when it never applies (not the
-    double integrator, or fewer than :data:`SOA_MIN_B` episodes)."""
+    as :func:`slot_serial` (the threaded one through etc_marl.core.threads), or with per-edge estimates as
+    :func:`slot_serial_edges` (D60); None when it never applies (not the double integrator, or fewer than
+    :data:`SOA_MIN_B` episodes)."""
     if model != DI or num_episodes < SOA_MIN_B:
         return None
+    serial, threaded = (slot_serial_edges, slot_parallel_edges) if per_edge else (slot_serial, slot_parallel)
     if parallel:
-        return functools.partial(threads.run_threaded, slot_parallel)
-    return slot_serial
+        return functools.partial(threads.run_threaded, threaded)
+    return serial

@@ -276,6 +276,8 @@ class BatchSimulator:
         # episodes innermost (D56): the double integrator's SoA slot for the batches that qualify (kernels_soa)
         self._soa = soa.slot_kernel(model_id, B, self.parallel)
         self._soa_scratch = tuple(soa.empty_scratch(N)) if self._soa is not None else ()
+        self._soa_edges = soa.slot_kernel(model_id, B, self.parallel, per_edge=True)  # per-edge estimates (D60)
+        self._soa_escratch: tuple = ()  # sized to the Edges' width on first use (_soa_slot)
         self.dt = sc.dt
         # each agent's D_max [B, N]: the episode's level (the scenario's unless reset(dmax=...) gives another, e.g.
         # domain randomisation) times its scenario's per-agent factors perturbation.levels [B, N]; each episode's
@@ -875,9 +877,28 @@ class BatchSimulator:
         return StepResult(float(last * self.dt), self.P, self.eps0, np.add.reduce(self.delivered, 1), self.diverged)
 
     def _soa_slot(self, bc: np.ndarray, active: np.ndarray, perturbations: tuple) -> bool:
-        """Run the slot with the episodes innermost (D56) if the batch qualifies: the DI, shared estimates, every
-        episode active, none diverged, one clock, one graph (kernels_soa checks the last four); False: not run."""
-        if self._soa is None or self._per_edge:
+        """Run the slot with the episodes innermost (D56; with per-edge estimates D60) if the batch qualifies: the
+        DI, every episode active, none diverged, one clock, one graph (kernels_soa checks the last four); False:
+        not run."""
+        if self._per_edge:
+            if self._soa_edges is None:
+                return False
+            if not self._soa_escratch or self._soa_escratch[2].shape[1] < self._XE.shape[1]:
+                self._soa_escratch = tuple(soa.empty_edge_scratch(self._XE.shape[1]))
+            return self._soa_edges(
+                self._k_episodes,
+                bc,
+                active,
+                perturbations,
+                self._k_missions,
+                self._k_graphs,
+                self._k_params,
+                self._soa_scratch,
+                self._k_outputs,
+                self._soa_escratch,
+                self._k_edges,
+            )
+        if self._soa is None:
             return False
         return self._soa(
             self._k_episodes,
