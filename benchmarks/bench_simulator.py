@@ -2,7 +2,8 @@
 
 DI and SS, both estimators, Theorem 1's trigger evaluated every slot (``sim.trigger()`` feeds each step),
 default substeps (4 RK4 steps per slot). One "slot" is one Δt of one episode; an agent-slot is one agent
-over one slot. Run: ``python benchmarks/bench_simulator.py [--quick] [--json] [--only {presets,b1,family,channel,soa,edges}]``
+over one slot. Run: ``python benchmarks/bench_simulator.py [--quick] [--json]
+[--only {presets,b1,family,channel,soa,edges}]``
 (``b1``: B = 1 only, beside the compiled slot function's own time per call).
 
 Mixed missions (D32): B = 4096 episodes of 4096 different draws of ``di-formation-family`` with N fixed to 6

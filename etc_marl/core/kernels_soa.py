@@ -348,7 +348,8 @@ def _rhs(Z, dZ, W, N, t, q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm, EZ, dEZ, EW,
             # the self-estimate q̂_i^i (the row THM holds 1.0/θ̄₁ of i's last message)
             _estimator_rates(Z, dZ, i, l, qs, qsd, qsdd, W[_a(i, THM, l)], W[_a(i, THM + 1, l)], prm)
     if rows is not None:
-        _edge_rates(EZ, dEZ, EW, rows, W, nbr_ptr[N], nbr_idx, prm)
+        if prm.estimator == ACCURATE:  # the constant estimator's edges are held by _chunk_slot (_edges_hold)
+            _edge_rates(EZ, dEZ, EW, rows, W, nbr_ptr[N], nbr_idx, prm)
 
 
 @njit(cache=True, _nrt=False, error_model="numpy")
@@ -509,6 +510,19 @@ def _edges_combine(dst, a, kk, c, rows, M):
 
 
 @njit(cache=True, _nrt=False, error_model="numpy")
+def _edges_hold(EZ, rows, M):
+    """EZ += 0.0 over the computed edges: an RK4 step of the constant estimator (D10), whose rates are +0.0, so
+    that each trial state XE + c·0.0 and the step XE + h/6·0.0 are XE + 0.0 (h > 0), −0.0 turned into 0.0 as in
+    the present kernel; the three trial states are then this one array."""
+    for e in range(M):
+        if rows[e] != edge_ops.SELF:
+            for k in range(QH, S):
+                for l in range(LANES):
+                    f = _z(e, k, l)
+                    EZ[f] = EZ[f] + 0.0
+
+
+@njit(cache=True, _nrt=False, error_model="numpy")
 def _edges_advance(EZ, k1, k2, k3, k4, h, rows, M):
     """EZ += h/6 (k₁ + 2k₂ + 2k₃ + k₄) over the computed edges (edges.advance: the agents' combination)."""
     for e in range(M):
@@ -626,27 +640,33 @@ def _chunk_slot(b0, L, w, ep, broadcast, dist, msn, graph, prm, scr, out, edges,
         x0[f] = Z[f]
     h = (t1 - t0) / prm.substeps
     nbr_ptr, nbr_idx, nbr_w = graph.nbr_ptr, graph.nbr_idx, graph.nbr_w
+    # the edges' trial states: their own stage under the accurate estimator, EZ itself under the constant one
+    moving = prm.estimator == ACCURATE
+    etr = ext if moving else EZ
     for s_ in range(prm.substeps):
         t = t0 + s_ * h
         _rhs(Z, k1, W, N, t, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm, EZ, ek1, EW, rows)
         for f in range(F):
             xt[f] = Z[f] + 0.5 * h * k1[f]
         if edges is not None:
-            _edges_combine(ext, EZ, ek1, 0.5 * h, rows, M)
-        _rhs(xt, k2, W, N, t + 0.5 * h, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm, ext, ek2, EW, rows)
+            if moving:
+                _edges_combine(ext, EZ, ek1, 0.5 * h, rows, M)
+            else:  # the step and its trial states at once (_edges_hold)
+                _edges_hold(EZ, rows, M)
+        _rhs(xt, k2, W, N, t + 0.5 * h, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm, etr, ek2, EW, rows)
         for f in range(F):
             xt[f] = Z[f] + 0.5 * h * k2[f]
-        if edges is not None:
+        if edges is not None and moving:
             _edges_combine(ext, EZ, ek2, 0.5 * h, rows, M)
-        _rhs(xt, k3, W, N, t + 0.5 * h, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm, ext, ek3, EW, rows)
+        _rhs(xt, k3, W, N, t + 0.5 * h, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm, etr, ek3, EW, rows)
         for f in range(F):
             xt[f] = Z[f] + h * k3[f]
-        if edges is not None:
+        if edges is not None and moving:
             _edges_combine(ext, EZ, ek3, h, rows, M)
-        _rhs(xt, k4, W, N, t + h, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm, ext, ek4, EW, rows)
+        _rhs(xt, k4, W, N, t + h, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm, etr, ek4, EW, rows)
         for f in range(F):
             Z[f] += h / 6.0 * (k1[f] + 2.0 * k2[f] + 2.0 * k3[f] + k4[f])
-        if edges is not None:
+        if edges is not None and moving:
             _edges_advance(EZ, ek1, ek2, ek3, ek4, h, rows, M)
         if prm.projection:  # θ̄ kept in A4's box (D28): kernels._project_onto_box
             for i in range(N):

@@ -948,8 +948,10 @@ class BatchSimulator:
             self._bound = (kernel, perturbations, compiled.entry_point, tail)
 
     def _route(self, bc: np.ndarray, active: np.ndarray) -> None:
-        """Per-edge estimates (D38): the channel routes the slot's messages (D37) before the kernel runs."""
-        ch.route(
+        """Per-edge estimates (D38): the channel routes the slot's messages (D37) before the kernel runs. The
+        compiled function of these argument types is found once (as _bind does for the kernel; D60): the
+        dispatcher's typing of its ~20 arrays was half of the router's time at B = 1."""
+        args = (
             self._d_keys,
             self.slots,
             active,
@@ -964,6 +966,13 @@ class BatchSimulator:
             self._content,
             self._version,
         )
+        bound = getattr(self, "_route_bound", None)  # (the channel's state tuple it was found for, entry point)
+        if bound is not None and bound[0] is self._k_chstate and bc.flags.carray and active.flags.carray:
+            bound[1](*args)
+            return
+        ch.route(*args)
+        compiled = ch.route.overloads.get(tuple(ch.route.typeof_pyval(a) for a in args))
+        self._route_bound = (self._k_chstate, compiled.entry_point) if compiled is not None else None
 
     # -- branching: a lookahead from the episodes' current state ----------------------------------------
     #: Every array whose rows are the episodes' state, mission or outputs ([B, …]): what copy_episodes copies.
