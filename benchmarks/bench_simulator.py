@@ -231,7 +231,7 @@ def channel_rows(min_s: float, repeats: int) -> list[dict]:
 
 def edge_soa_rows(min_s: float, repeats: int) -> list[dict]:
     """Per-edge estimates against the shared ones at N = 6 with the SoA slots where they run (D56, D60): DI
-    di-formation with both estimators, B = 1, 64, 4096, serial and threaded; shared, per-edge over the perfect
+    di-formation with both estimators, B = 1, 64, 4096 serial and 64, 4096 threaded; shared, per-edge over the perfect
     channel (``per_edge=True``), per-edge over 30 % Bernoulli loss, and the latter on the present per-edge kernel
     (no SoA), measured in turn ``repeats`` times; the ratios are per agent-slot, wall clock and CPU, to shared."""
     rows = []
@@ -245,7 +245,9 @@ def edge_soa_rows(min_s: float, repeats: int) -> list[dict]:
             ("per-edge (30 % loss) present", lossy, None, False),
         ]
         for parallel in (False, True):
-            for B in (1, 64, 4096):
+            # B = 1 threaded is left out: a batch below threads.THREADED_MIN_B runs the serial kernel by default,
+            # and a forced threaded one-episode slot measures libgomp's wake-ups, not the estimates
+            for B in (1, 64, 4096) if not parallel else (64, 4096):
                 got: dict[str, list[dict]] = {label: [] for label, *_ in runs}
                 for _ in range(repeats):
                     for label, sc, pe, use in runs:

@@ -23,7 +23,10 @@ the manoeuvres' per-episode references lane by lane with :func:`etc_marl.core.re
 When (D56): :func:`slot_serial` / :func:`slot_parallel` first check that the batch qualifies — every episode
 active, none diverged, all at the same slot, all with episode 0's graph (K, hence α_M) — and return False
 without touching anything when it does not, for the caller to run the present kernel. The model must be the
-double integrator and the estimates the shared ones (no per-edge estimates, D38): the caller checks those.
+double integrator: the caller checks it. Per-edge estimates (D38): :func:`slot_serial_edges` /
+:func:`slot_parallel_edges` run the same slot (the same qualification) with each chunk's per-edge estimates held
+``[M, S, LANES]`` beside the agents' (D60; the section "the per-edge estimates of a chunk" below) and equal the
+present kernel's ``slot_serial_edges_di`` bit for bit.
 Offsets, true θ, starts, perturbations, manoeuvre parameters and D_max remain each episode's own.
 An episode that diverges in the slot is restored lane by lane (D21), and its outputs are computed at t₀ by the
 present kernel's own observation; the next slot then no longer qualifies (a diverged episode) and runs the
@@ -37,7 +40,8 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import config, get_thread_id, njit, prange
+from numba import config, get_thread_id, njit, prange, types
+from numba.extending import overload
 
 from etc_marl.core import edges as edge_ops
 from etc_marl.core import kernels as kn
@@ -471,6 +475,24 @@ def empty_edge_scratch(M: int) -> EdgeSoAScratch:
     )
 
 
+def _edge_arrays(escr, w):
+    """Thread w's per-edge stages (the estimates, x(t₀), the trial state, k₁ … k₄), edge data and rows, or nine
+    None on the shared path; chosen at compile time for the type of escr, so that neither path sees an Optional
+    (a None assigned in one branch of the slot made every per-edge array Optional, checked at each use)."""
+
+
+@overload(_edge_arrays, inline="always")
+def _edge_arrays_impl(escr, w):
+    if isinstance(escr, types.NoneType | types.Omitted):
+        return lambda escr, w: (None, None, None, None, None, None, None, None, None)
+
+    def impl(escr, w):
+        st = escr.stages[w]
+        return st[ZC], st[X0], st[XT], st[K1], st[K2], st[K3], st[K4], escr.data[w], escr.rows[w]
+
+    return impl
+
+
 @njit(cache=True, _nrt=False, error_model="numpy")
 def _edges_in(b0, L, edges, ep, nbr_idx, M, EZ, EW, rows):
     """Deliver the channel's messages of the slot to the chunk's edges (edges.take_arrival, after the agents'
@@ -600,19 +622,8 @@ def _chunk_slot(b0, L, w, ep, broadcast, dist, msn, graph, prm, scr, out, edges,
     for l in range(L):
         b = b0 + l
         kn.deliver_messages(b, X[b], ep.theta_msg[b], broadcast, out, slot, QH, TH, p)
-    if edges is None:
-        EZ = ex0 = ext = ek1 = ek2 = ek3 = ek4 = EW = rows = None
-    else:
-        est = escr.stages[w]
-        EZ = est[ZC]
-        ex0 = est[X0]
-        ext = est[XT]
-        ek1 = est[K1]
-        ek2 = est[K2]
-        ek3 = est[K3]
-        ek4 = est[K4]
-        EW = escr.data[w]
-        rows = escr.rows[w]
+    EZ, ex0, ext, ek1, ek2, ek3, ek4, EW, rows = _edge_arrays(escr, w)
+    if edges is not None:
         _edges_in(b0, L, edges, ep, graph.nbr_idx, M, EZ, EW, rows)
         _edges_copy(ex0, EZ, rows, M)
     for l in range(LANES):
