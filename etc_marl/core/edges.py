@@ -18,7 +18,9 @@ equal starts give equal estimates bit for bit all slot long. :func:`deliver` the
 starts the slot bit-equal to its sender's self-estimate q̂_j^j reads row j of the agents' own stages (``SELF``,
 no work of its own: over a perfect channel every edge, so the slot's arithmetic is the shared path's), the
 first edge of each other start computes it (canonical), the others read that edge's rows; every row of
-``Edges.X`` is written once, at the end of the slot (:func:`finish`).
+``Edges.X`` is written once, at the end of the slot (:func:`finish`). The episodes-innermost slot
+(:mod:`etc_marl.core.kernels_soa`, D60) takes messages and tests for SELF with the same :func:`take_arrival` and
+:func:`holds_self`, and reads neighbours through :func:`neighbour`.
 """
 
 from __future__ import annotations
