@@ -949,7 +949,7 @@ class BatchSimulator:
 
     def _route(self, bc: np.ndarray, active: np.ndarray) -> None:
         """Per-edge estimates (D38): the channel routes the slot's messages (D37) before the kernel runs. The
-        compiled function of these argument types is found once (as _bind does for the kernel; D60): the
+        compiled function of these argument types is found once (as _bind does for the kernel; D61): the
         dispatcher's typing of its ~20 arrays was half of the router's time at B = 1."""
         args = (
             self._d_keys,
