@@ -22,7 +22,7 @@ on the same batches (di-formation, both estimators, B = 256, 1024, 4096, serial 
 the ratio of the same run.
 
 The ship's rows (D58) also run the ship's slot before it had its own compiled form
-(``kernels.slot_serial_any_model``) and the present one, both serial, one after the other, with the CPU ratio.
+(the generic ``kernels.slot_serial``) and the present one, both serial, one after the other, with the CPU ratio.
 
 Targets (issue 2): DI, accurate estimator, B = 4096: ≥ 5 M agent-slots/s; B = 1: ≥ 20 000 episode-slots/s.
 Scenario families: a mixed batch costs at most 10 % more per agent-slot than a single-scenario batch.
@@ -117,10 +117,10 @@ def kernel_alone_us(scenario, calls: int = 20_000, kernel=None) -> float:
 
 def ship_peer(row: dict, scenario, B: int, min_s: float) -> str:
     """The ship's own compiled slot (D58, what the simulator runs) against the slot before it
-    (``kernels.slot_serial_any_model``: the model a run-time value), both serial, one after the other on the same
+    (the generic ``kernels.slot_serial``: the model a run-time value), both serial, one after the other on the same
     batch; adds the figures and their ratios to ``row`` and returns them as text."""
     got = {}
-    for label, kernel in (("old", kn.slot_serial_any_model), ("new", kn.slot_serial)):
+    for label, kernel in (("old", kn.slot_serial), ("new", kn.slot_serial_ss)):
         got[label] = measure(scenario, B, min_s, parallel=False, kernel=kernel)
         if B == 1:
             got[label]["kernel_us"] = kernel_alone_us(scenario, kernel=kernel)

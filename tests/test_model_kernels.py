@@ -1,5 +1,5 @@
-"""The double integrator's own kernels (kernels.slot_serial_di …, issue 16): the same bits as the generic kernels,
-and a DI-only process compiles none of the generic ones (so none of the ship's formulas)."""
+"""Each model's own kernels (kernels.slot_serial_di …, slot_serial_ss …, issue 16, D58): the same bits as the
+generic kernels, and a one-model process compiles none of the generic ones (so none of the other model's formulas)."""
 
 import json
 import os
@@ -16,13 +16,13 @@ from etc_marl.models import DI, SS
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def test_for_model_picks_the_di_kernels_for_the_di_only():
+def test_for_model_picks_each_models_own_kernels():
     for generic in (kn.slot_serial, kn.slot_parallel, kn.observe, kn.slot_serial_edges, kn.observe_edges):
-        assert kn.for_model(generic, SS) is generic
-        assert kn.for_model(generic, DI) is not generic
-    sim = BatchSimulator("di-formation", 2)
-    assert sim._kernel is kn.slot_serial_di
-    assert BatchSimulator("ss-formation", 2)._kernel is kn.slot_serial
+        di, ss = kn.for_model(generic, DI), kn.for_model(generic, SS)
+        assert len({generic, di, ss}) == 3
+        assert di.__name__ == generic.__name__ + "_di" and ss.__name__ == generic.__name__ + "_ss"
+    assert BatchSimulator("di-formation", 2)._kernel is kn.slot_serial_di
+    assert BatchSimulator("ss-formation", 2)._kernel is kn.slot_serial_ss
 
 
 def _run(sim: BatchSimulator, slots: int, seed: int) -> tuple[np.ndarray, ...]:
@@ -56,21 +56,27 @@ def test_the_di_kernels_give_the_generic_kernels_bits(name, extra):
     assert a[2].sum() > 0
 
 
-def test_a_di_only_process_compiles_no_generic_kernel():
-    code = """
+@pytest.mark.parametrize("model", ["di", "ss"])
+def test_a_one_model_process_compiles_no_generic_kernel(model):
+    code = f"""
 import json
 from etc_marl import BatchSimulator
 from etc_marl.core import kernels as kn
-for name, B in (("di-formation", 1), ("di-tracking", 3)):
+for name, B in (("{model}-formation", 1), ("{model}-tracking", 3)):
     sim = BatchSimulator(name, B)
     sim.reset(seed=0)
     sim.step(sim.trigger())
     sim.observe_now()
-kernels = (kn.slot_serial, kn.observe, kn.slot_serial_di, kn.observe_di)
-print(json.dumps({k.__name__: len(k.signatures) for k in kernels}))
+kernels = (kn.slot_serial, kn.observe, kn.slot_serial_di, kn.observe_di, kn.slot_serial_ss, kn.observe_ss)
+print(json.dumps({{k.__name__: len(k.signatures) for k in kernels}}))
 """
     env = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
     done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=False, cwd=ROOT)
     assert done.returncode == 0, done.stderr[-3000:]
     got = json.loads(done.stdout.strip().splitlines()[-1])
-    assert got == {"slot_serial": 0, "observe": 0, "slot_serial_di": 1, "observe_di": 1}
+    other = "ss" if model == "di" else "di"
+    assert got == {
+        "slot_serial": 0, "observe": 0,
+        f"slot_serial_{model}": 1, f"observe_{model}": 1,
+        f"slot_serial_{other}": 0, f"observe_{other}": 0,
+    }  # fmt: skip

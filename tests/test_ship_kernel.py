@@ -1,6 +1,6 @@
-"""The surface ship's own compiled slot (D58): the generic entry points run each model's slot with the model id a
-compile-time literal (n = 3, p = 16 constants for the ship). Against the slot as it was before
-(``kernels.slot_serial_any_model``: the model a run-time value inside every formula), bit for bit after every slot,
+"""The surface ship's own compiled slot (D58, kernels.slot_serial_ss: the model id a compile-time literal, n = 3 and
+p = 16 constants). Against the generic slot (``kernels.slot_serial``: the model a run-time value inside every
+formula, what the ship ran before), bit for bit after every slot,
 through BatchSimulator: both estimators, tracking with adaptation and projection, body-frame perturbations,
 batches that are not a multiple of the SoA chunk (64), random decisions and Theorem 1's, and diverging episodes."""
 
@@ -41,8 +41,8 @@ def _pair(scenario, B=None, *, bound=None, seed=3):
     kw = {"parallel": False} if bound is None else {"parallel": False, "bound": bound}
     old = BatchSimulator(scenario, B, **kw)
     new = BatchSimulator(scenario, B, **kw)
-    assert new._kernel is kn.slot_serial  # what the simulator runs for the ship
-    old._kernel = _Counted(kn.slot_serial_any_model)  # not a dispatcher: never bound, every slot counted
+    assert new._kernel is kn.slot_serial_ss  # what the simulator runs for the ship
+    old._kernel = _Counted(kn.slot_serial)  # not a dispatcher: never bound, every slot counted
     old.reset(seed=seed)
     new.reset(seed=seed)
     _assert_same(old, new, "reset")

@@ -320,9 +320,8 @@ def slot_serial(episodes, broadcast, active, perturbations, missions, graphs, pa
     episodes, perturbations, missions, graphs, params, scratch, outputs: the structures of
     :mod:`etc_marl.core.kernel_args` (and formation.Graphs) as plain tuples; broadcast [B, N] bool, the
     decisions for this slot; active [B] bool, the episodes to step. Each active episode's clock advances by
-    one slot and ``outputs`` holds what the slot produced at its end. Each model's episodes run the slot compiled
-    for it, the model id an integer literal (D58): the same operations as with a run-time id
-    (:func:`slot_serial_any_model`), with n and p constants.
+    one slot and ``outputs`` holds what the slot produced at its end. The model id is a run-time value here;
+    the simulator calls each model's own entry points (:func:`for_model`, D58), these are their peer.
     """
     # named again on entry, one statement each: to pass a namedtuple into a prange body, numba (0.68) looks up
     # the call that built it, and finds none behind a tuple unpacking or a helper's return value
@@ -338,10 +337,7 @@ def slot_serial(episodes, broadcast, active, perturbations, missions, graphs, pa
         # call, whose ~30 array arguments cost ≈ 45 ns even to return at once: a batch of mixed horizons or an
         # autoreset holds many inactive episodes
         if active[b]:
-            if prm.model == SS:  # each model's own compiled slot (n, p constants; issue 16)
-                _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, None, SS)
-            else:
-                _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, None, DI)
+            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, None, prm.model)
 
 
 @njit(cache=True, _nrt=False, parallel=True)
@@ -356,10 +352,7 @@ def slot_parallel(episodes, broadcast, active, perturbations, missions, graphs, 
     out = Outputs(*outputs)
     for b in prange(ep.X.shape[0]):
         if active[b]:  # as in slot_serial
-            if prm.model == SS:  # each model's own compiled slot (n, p constants; issue 16)
-                _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, None, SS)
-            else:
-                _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, None, DI)
+            _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, None, prm.model)
 
 
 @njit(cache=True, _nrt=False)
@@ -376,27 +369,7 @@ def observe(episodes, times, missions, graphs, params, scratch, outputs):
     for b in range(ep.X.shape[0]):
         agents = _episode_agents(msn, b)
         graph = episode_graph(grs, b)
-        if prm.model == SS:  # each model's own compiled slot (n, p constants; issue 16)
-            _observe_episode(b, ep.X[b], None, None, times[b], ep.q1s0, agents, graph, prm, Y, out, SS)
-        else:
-            _observe_episode(b, ep.X[b], None, None, times[b], ep.q1s0, agents, graph, prm, Y, out, DI)
-
-
-@njit(cache=True, _nrt=False)
-def slot_serial_any_model(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs):
-    """:func:`slot_serial` as it was before the ship got its own compiled slot: one episode slot for both models,
-    branching on the run-time model id inside every per-agent formula (n, p run-time values). Not used by the
-    simulator; the peer its benchmarks and tests compare the model-specialised slots with (same bits)."""
-    ep = Episodes(*episodes)
-    dist = Perturbations(*perturbations)
-    msn = Missions(*missions)
-    grs = Graphs(*graphs)
-    prm = Params(*params)
-    scr = Scratch(*scratch)
-    out = Outputs(*outputs)
-    for b in range(ep.X.shape[0]):
-        if active[b]:
-            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, None, prm.model)
+        _observe_episode(b, ep.X[b], None, None, times[b], ep.q1s0, agents, graph, prm, Y, out, prm.model)
 
 
 # The entry points of the per-edge estimates (D38): as the three above, with the Edges (edges) last.
@@ -413,10 +386,7 @@ def slot_serial_edges(episodes, broadcast, active, perturbations, missions, grap
     edg = Edges(*edges)
     for b in range(ep.X.shape[0]):
         if active[b]:
-            if prm.model == SS:  # each model's own compiled slot (n, p constants; issue 16)
-                _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, edg, SS)
-            else:
-                _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, edg, DI)
+            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, edg, prm.model)
 
 
 @njit(cache=True, _nrt=False, parallel=True)
@@ -432,10 +402,7 @@ def slot_parallel_edges(episodes, broadcast, active, perturbations, missions, gr
     edg = Edges(*edges)
     for b in prange(ep.X.shape[0]):
         if active[b]:
-            if prm.model == SS:  # each model's own compiled slot (n, p constants; issue 16)
-                _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, edg, SS)
-            else:
-                _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, edg, DI)
+            _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, edg, prm.model)
 
 
 @njit(cache=True, _nrt=False)
@@ -452,10 +419,7 @@ def observe_edges(episodes, times, missions, graphs, params, scratch, outputs, e
     for b in range(ep.X.shape[0]):
         agents = _episode_agents(msn, b)
         graph = episode_graph(grs, b)
-        if prm.model == SS:  # each model's own compiled slot (n, p constants; issue 16)
-            _observe_episode(b, ep.X[b], edg.X[b], edg.rows, times[b], ep.q1s0, agents, graph, prm, Y, out, SS)
-        else:
-            _observe_episode(b, ep.X[b], edg.X[b], edg.rows, times[b], ep.q1s0, agents, graph, prm, Y, out, DI)
+        _observe_episode(b, ep.X[b], edg.X[b], edg.rows, times[b], ep.q1s0, agents, graph, prm, Y, out, prm.model)
 
 
 # The double integrator's own entry points: as the six above with the model fixed at compile time (the integer
@@ -559,6 +523,104 @@ def observe_edges_di(episodes, times, missions, graphs, params, scratch, outputs
         _observe_episode(b, ep.X[b], edg.X[b], edg.rows, times[b], ep.q1s0, agents, graph, prm, Y, out, DI)
 
 
+# The surface ship's own entry points (D58): as the DI's, with the literal SS (n = 3, p = 16 constants).
+@njit(cache=True, _nrt=False)
+def slot_serial_ss(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs):
+    """:func:`slot_serial` for the surface ship (params' model must be SS)."""
+    ep = Episodes(*episodes)
+    dist = Perturbations(*perturbations)
+    msn = Missions(*missions)
+    grs = Graphs(*graphs)
+    prm = Params(*params)
+    scr = Scratch(*scratch)
+    out = Outputs(*outputs)
+    for b in range(ep.X.shape[0]):
+        if active[b]:
+            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, None, SS)
+
+
+@njit(cache=True, _nrt=False, parallel=True)
+def slot_parallel_ss(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs):
+    """:func:`slot_parallel` for the surface ship."""
+    ep = Episodes(*episodes)
+    dist = Perturbations(*perturbations)
+    msn = Missions(*missions)
+    grs = Graphs(*graphs)
+    prm = Params(*params)
+    scr = Scratch(*scratch)
+    out = Outputs(*outputs)
+    for b in prange(ep.X.shape[0]):
+        if active[b]:
+            _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, None, SS)
+
+
+@njit(cache=True, _nrt=False)
+def observe_ss(episodes, times, missions, graphs, params, scratch, outputs):
+    """:func:`observe` for the surface ship."""
+    ep = Episodes(*episodes)
+    msn = Missions(*missions)
+    grs = Graphs(*graphs)
+    prm = Params(*params)
+    scr = Scratch(*scratch)
+    out = Outputs(*outputs)
+    Y = scr.Y[0]
+    for b in range(ep.X.shape[0]):
+        agents = _episode_agents(msn, b)
+        graph = episode_graph(grs, b)
+        _observe_episode(b, ep.X[b], None, None, times[b], ep.q1s0, agents, graph, prm, Y, out, SS)
+
+
+@njit(cache=True, _nrt=False)
+def slot_serial_edges_ss(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs, edges):
+    """:func:`slot_serial_edges` for the surface ship."""
+    ep = Episodes(*episodes)
+    dist = Perturbations(*perturbations)
+    msn = Missions(*missions)
+    grs = Graphs(*graphs)
+    prm = Params(*params)
+    scr = Scratch(*scratch)
+    out = Outputs(*outputs)
+    edg = Edges(*edges)
+    for b in range(ep.X.shape[0]):
+        if active[b]:
+            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, edg, SS)
+
+
+@njit(cache=True, _nrt=False, parallel=True)
+def slot_parallel_edges_ss(
+    episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs, edges
+):
+    """:func:`slot_parallel_edges` for the surface ship."""
+    ep = Episodes(*episodes)
+    dist = Perturbations(*perturbations)
+    msn = Missions(*missions)
+    grs = Graphs(*graphs)
+    prm = Params(*params)
+    scr = Scratch(*scratch)
+    out = Outputs(*outputs)
+    edg = Edges(*edges)
+    for b in prange(ep.X.shape[0]):
+        if active[b]:
+            _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, edg, SS)
+
+
+@njit(cache=True, _nrt=False)
+def observe_edges_ss(episodes, times, missions, graphs, params, scratch, outputs, edges):
+    """:func:`observe_edges` for the surface ship."""
+    ep = Episodes(*episodes)
+    msn = Missions(*missions)
+    grs = Graphs(*graphs)
+    prm = Params(*params)
+    scr = Scratch(*scratch)
+    out = Outputs(*outputs)
+    edg = Edges(*edges)
+    Y = scr.Y[0]
+    for b in range(ep.X.shape[0]):
+        agents = _episode_agents(msn, b)
+        graph = episode_graph(grs, b)
+        _observe_episode(b, ep.X[b], edg.X[b], edg.rows, times[b], ep.q1s0, agents, graph, prm, Y, out, SS)
+
+
 _DI_KERNELS = {
     slot_serial: slot_serial_di,
     slot_parallel: slot_parallel_di,
@@ -569,11 +631,22 @@ _DI_KERNELS = {
 }
 
 
+_SS_KERNELS = {
+    slot_serial: slot_serial_ss,
+    slot_parallel: slot_parallel_ss,
+    observe: observe_ss,
+    slot_serial_edges: slot_serial_edges_ss,
+    slot_parallel_edges: slot_parallel_edges_ss,
+    observe_edges: observe_edges_ss,
+}
+_OWN_KERNELS = {DI: _DI_KERNELS, SS: _SS_KERNELS}
+
+
 def for_model(kernel, model: int):
-    """The entry point to call for a batch of model id ``model``: the DI's own one (compiled for it alone) for
-    the double integrator, else ``kernel`` (the generic one, which branches on Params.model once per episode to
-    the slot compiled for that model, D58)."""
-    return _DI_KERNELS[kernel] if model == DI else kernel
+    """The entry point to call for a batch of model id ``model``: that model's own one, compiled for it alone
+    with the model id a literal (D58), in place of the generic ``kernel`` (which branches on Params.model at
+    run time inside every formula, and compiles both models' formulas)."""
+    return _OWN_KERNELS[model][kernel]
 
 
 def empty_scratch(N: int, n: int, p: int, M: int = 1) -> Scratch:
