@@ -182,7 +182,9 @@ for name, B in (("di-formation", 1), ("di-formation", 3), ("ss-formation", 1), (
     sim.step(sim.trigger())
 env = formation_v0.parallel_env()
 env.reset(seed=0)
-report(signatures=len(kn.slot_serial.signatures), writeable=bool(reference_rows(None, 1)[1].flags.writeable))
+kernels = (kn.slot_serial_di, kn.slot_serial_ss, kn.slot_serial)
+report(signatures=[len(k.signatures) for k in kernels], writeable=bool(reference_rows(None, 1)[1].flags.writeable))
 """
     )
-    assert r["signatures"] == 1 and r["writeable"]
+    # each model's own entry point (D58) compiled once, the generic one not at all
+    assert r["signatures"] == [1, 1, 0] and r["writeable"]
