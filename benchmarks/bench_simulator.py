@@ -23,7 +23,7 @@ on the same batches (di-formation, both estimators, B = 256, 1024, 4096, serial 
 the ratio of the same run.
 
 The ship's rows (D58) also run the ship's slot before it had its own compiled form
-(``kernels.slot_serial_any_model``) and the present one, both serial, one after the other, with the CPU ratio.
+(the generic ``kernels.slot_serial``) and the present one, both serial, one after the other, with the CPU ratio.
 
 Per-edge estimates with the SoA slots (D60, ``--only edges``): DI di-formation, both estimators, B = 1, 64, 4096
 serial and 64, 4096 threaded: shared, per-edge over the perfect channel, per-edge over 30 % Bernoulli loss (with the SoA
@@ -123,10 +123,10 @@ def kernel_alone_us(scenario, calls: int = 20_000, kernel=None) -> float:
 
 def ship_peer(row: dict, scenario, B: int, min_s: float) -> str:
     """The ship's own compiled slot (D58, what the simulator runs) against the slot before it
-    (``kernels.slot_serial_any_model``: the model a run-time value), both serial, one after the other on the same
+    (the generic ``kernels.slot_serial``: the model a run-time value), both serial, one after the other on the same
     batch; adds the figures and their ratios to ``row`` and returns them as text."""
     got = {}
-    for label, kernel in (("old", kn.slot_serial_any_model), ("new", kn.slot_serial)):
+    for label, kernel in (("old", kn.slot_serial), ("new", kn.slot_serial_ss)):
         got[label] = measure(scenario, B, min_s, parallel=False, kernel=kernel)
         if B == 1:
             got[label]["kernel_us"] = kernel_alone_us(scenario, kernel=kernel)
