@@ -720,7 +720,14 @@ def compare(args: argparse.Namespace) -> int:
 
 def _compare_family(args: argparse.Namespace, spec, names: list[str]) -> int:
     """``compare`` over a family's draws (a plain scenario with ``--draws``: its family of one)."""
-    from etc_marl.analysis.family_compare import DEFAULT_DRAWS, as_family, draw_seeds, run_family_compare, table
+    from etc_marl.analysis.family_compare import (
+        DEFAULT_DRAWS,
+        GROUP_POINTS,
+        as_family,
+        draw_seeds,
+        run_family_compare,
+        table,
+    )
     from etc_marl.baselines.learned import LearnedPolicy
 
     fam = as_family(spec)
@@ -746,7 +753,16 @@ def _compare_family(args: argparse.Namespace, spec, names: list[str]) -> int:
     out = args.out or f"results/compare-{path_component(fam.name)}"
     with _runner(args) as runner:
         res = run_family_compare(
-            fam, names, num_draws, out, learned=learned, resume=args.resume, fmt=args.fmt, dpi=args.dpi, runner=runner
+            fam,
+            names,
+            num_draws,
+            out,
+            learned=learned,
+            resume=args.resume,
+            fmt=args.fmt,
+            dpi=args.dpi,
+            runner=runner,
+            group=GROUP_POINTS,  # the points in one simulator per system (D67): files as each group finishes
         )
     if "learned" in names and shipped:
         print(

@@ -60,7 +60,15 @@ from typing import TextIO
 
 import numpy as np
 
-from etc_marl.analysis.batches import COLUMNS, RECORD_COLUMNS, BatchStore, BatchTask, Runner, grid_value
+from etc_marl.analysis.batches import (
+    COLUMNS,
+    RECORD_COLUMNS,
+    BatchStore,
+    BatchTask,
+    Runner,
+    grid_value,
+    run_batch,
+)
 from etc_marl.analysis.compare import (
     POLICY_NAMES,
     batch_key,
@@ -92,6 +100,7 @@ from etc_marl.util.atomic import atomic_write
 __all__ = [
     "BASELINES",
     "FAMILY_SEED",
+    "GROUP_POINTS",
     "MAX_DRAWS",
     "RTOL",
     "FamilyComparison",
@@ -104,7 +113,10 @@ __all__ = [
     "family_rows",
     "log_ratio_stats",
     "batches",
+    "groupable",
     "run_draws",
+    "run_grouped",
+    "run_points_draws",
     "run_family_compare",
     "table",
 ]
@@ -273,26 +285,59 @@ def run_draws(
 
 
 def _run_batch(policy: Policy, scenarios: list[Scenario], seeds: list[int]) -> list[EpisodeRecord]:
-    """Episodes b = 0 … B − 1 of ``scenarios[b]`` on ``seeds[b]`` in one simulator, each to its own T.
+    """Episodes b = 0 … B − 1 of ``scenarios[b]`` on ``seeds[b]`` in one simulator, each to its own T: the
+    records of :func:`_run_points_batch` for one policy."""
+    return _run_points_batch([policy], scenarios, seeds)[0]
 
-    The loop body is what a family comparison repeats most (≈ 400 000 times for 20 draws): per slot it makes
-    the observations, asks the policy and steps, and keeps only P(q,t) of every episode ([S_max, B], of which
-    each episode's record reads its own first S_b rows). ‖ε₀(T)‖ and the messages are read off the simulator
-    at the end: an episode past its T is not stepped, so its ε₀ and message count stay those of its last slot
-    (the simulator counts the t = 0 broadcast and every later message, and none of a diverged episode)."""
-    norm = getattr(policy, "normalization", "symlog")
-    sim = BatchSimulator(scenarios, parallel=PARALLEL)
+
+def _run_points_batch(
+    policies: Sequence[Policy], scenarios: list[Scenario], seeds: list[int]
+) -> list[list[EpisodeRecord]]:
+    """Per policy j, the records of episodes b = 0 … D − 1 of ``scenarios[b]`` on ``seeds[b]`` under policy j,
+    the episodes of every policy in one simulator of J·D episodes (policy j's rows [j·D, (j + 1)·D)).
+
+    An episode does not depend on the batch it runs in, and policy j sees only its own rows, reset with D
+    episodes and the batch's first scenario and seed as when it runs alone: so each policy's records are
+    those of a simulator of its own (tests/test_family_points_batch.py), and a slot's simulator, observation
+    and clip run once for every policy (D67). The policies share the action mode and normalisation; none is
+    privileged (a privileged policy reads the whole simulator).
+
+    The loop body is what a family comparison repeats most (≈ 400 000 times for 20 draws, one policy a batch):
+    per slot it makes the observations, asks each policy and steps, and keeps only P(q,t) of every episode
+    ([S_max, B], of which each episode's record reads its own first S_b rows). ‖ε₀(T)‖ and the messages are
+    read off the simulator at the end: an episode past its T is not stepped, so its ε₀ and message count stay
+    those of its last slot (the simulator counts the t = 0 broadcast and every later message, and none of a
+    diverged episode)."""
+    first = policies[0]
+    norm = getattr(first, "normalization", "symlog")
+    eta = first.action_mode == "eta"
+    if len(policies) > 1:
+        for pol in policies:
+            if getattr(pol, "privileged", False) or (pol.action_mode == "eta") != eta:
+                raise ValueError(f"policies: got {pol!r} among others, expected unprivileged ones of one action mode")
+            if getattr(pol, "normalization", "symlog") != norm:
+                raise ValueError(f"policies: got {pol!r} among others, expected one normalisation ({norm!r})")
+    J, D = len(policies), len(scenarios)
+    sim = BatchSimulator(list(scenarios) * J, parallel=PARALLEL)
     B, N = sim.B, sim.N
     S = np.array(sim.episode_num_slots)  # [B]
     P = np.empty((int(S.max()), B))  # [S_max, B] P(q,t) at the slot ends (rows past an episode's T: not read)
-    bind_privileged(policy, sim)
-    policy.reset(B, scenarios[0], seeds[0])
-    sim.reset(seeds)
+    for pol in policies:
+        if J == 1:
+            bind_privileged(pol, sim)
+        pol.reset(D, scenarios[0], seeds[0])
+    sim.reset(list(seeds) * J)
     P[0] = sim.P  # slot 0 belongs to reset (D8)
-    eta = policy.action_mode == "eta"
     observe = Observer(sim, norm)  # local_observations(sim, norm), its arguments gathered once
+    rows = [slice(j * D, (j + 1) * D) for j in range(J)]
+    act = np.empty((B, N), np.float64 if eta else np.bool_)  # every policy's decisions (J > 1)
     for k in range(1, P.shape[0]):
-        act = np.asarray(policy(clip_observations(observe(), norm))).reshape(B, N)
+        obs = clip_observations(observe(), norm)
+        if J == 1:
+            act = np.asarray(first(obs)).reshape(B, N)
+        else:  # each policy its own rows; the assignment casts as astype does
+            for pol, r in zip(policies, rows, strict=True):
+                act[r] = np.asarray(pol(obs[r])).reshape(D, N)
         if eta:
             sim.step(sim.trigger(eta=act.astype(np.float64)))
         else:  # the step only reads the decisions: a policy's booleans need no copy
@@ -300,19 +345,53 @@ def _run_batch(policy: Policy, scenarios: list[Scenario], seeds: list[int]) -> l
         P[k] = sim.P
     messages = sim.messages.sum(axis=1)  # [B]
     return [
-        EpisodeRecord(
-            seed=seeds[b],
-            messages=int(messages[b]),
-            r_com=float(r_com(messages[b], N, int(S[b]))),
-            r_com_excl_t0=float(r_com_excl_t0(messages[b], N, int(S[b]))),
-            P_T=float(P[S[b] - 1, b]),
-            P_tail=float(p_tail(P[: S[b], b])),
-            eps0_T=float(sim.eps0[b]),
-            episode_return=math.nan,
-            diverged=bool(sim.diverged[b]),
-        )
-        for b in range(B)
+        [
+            EpisodeRecord(
+                seed=seeds[b],
+                messages=int(messages[e]),
+                r_com=float(r_com(messages[e], N, int(S[e]))),
+                r_com_excl_t0=float(r_com_excl_t0(messages[e], N, int(S[e]))),
+                P_T=float(P[S[e] - 1, e]),
+                P_tail=float(p_tail(P[: S[e], e])),
+                eps0_T=float(sim.eps0[e]),
+                episode_return=math.nan,
+                diverged=bool(sim.diverged[e]),
+            )
+            for b in range(D)
+            for e in (j * D + b,)
+        ]
+        for j in range(J)
     ]
+
+
+def groupable(policy: Policy) -> bool:
+    """Whether ``policy`` may share a simulator with other points (:func:`_run_points_batch`): its decisions
+    on an episode depend on that episode's observations alone — not a privileged policy (it reads the whole
+    simulator), not a random one (its stream follows its rows and batches), not a learned one (its own
+    module's business)."""
+    from etc_marl.baselines.learned import LearnedPolicy
+
+    return not (getattr(policy, "privileged", False) or isinstance(policy, RandomRate | LearnedPolicy))
+
+
+def run_points_draws(
+    policies: Sequence[Policy], scenarios: Sequence[Scenario], seeds: Sequence[int]
+) -> list[list[EpisodeRecord]]:
+    """:func:`run_draws` (batch "auto") of every policy, in one simulator per system for every policy together
+    (D67): the same records, in policy and draw order. The policies must be :func:`groupable` and share the
+    action mode and normalisation."""
+    if len(scenarios) != len(seeds):
+        raise ValueError(f"seeds: got {len(seeds)}, expected {len(scenarios)} (one per draw)")
+    for pol in policies:
+        if not groupable(pol):
+            raise ValueError(f"policies: got {pol!r}, expected policies that may share a simulator (groupable)")
+    out: list[list[EpisodeRecord | None]] = [[None] * len(scenarios) for _ in policies]
+    for idx in batches(scenarios, "auto"):
+        recs = _run_points_batch(policies, [scenarios[d] for d in idx], [int(seeds[d]) for d in idx])
+        for j, rj in enumerate(recs):
+            for d, rec in zip(idx, rj, strict=True):
+                out[j][d] = rec
+    return out  # type: ignore[return-value]
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -548,8 +627,45 @@ def draws_columns(task: BatchTask, *, batch: str = "auto") -> dict[str, list]:
     """The job of a batch of draws (:mod:`etc_marl.analysis.batches`): :func:`run_draws` on the task's
     scenarios and seeds, as the table :data:`~etc_marl.analysis.batches.COLUMNS` (a sweep's grid columns
     after ``name``) — the rows of ``etc-marl sweep`` and of a family comparison."""
+    return _columns(task, run_draws(task.policy, task.scenarios, task.seeds, batch=batch))
+
+
+#: the points ``etc-marl compare`` runs in one simulator (D67): J·D episodes, a few MB of state each thousand
+GROUP_POINTS = 64
+
+
+def run_grouped(
+    tasks: Sequence[BatchTask], done: Callable[[BatchTask, dict], None], *, group: int = GROUP_POINTS
+) -> None:
+    """A local backend of a family comparison (D67): the tasks whose policies may share a simulator
+    (:func:`groupable`; same action mode and normalisation, same draws) run together by
+    :func:`run_points_draws`, up to ``group`` at a time; every other task alone, as
+    :func:`~etc_marl.analysis.batches.run_local` runs it. ``done`` is called in task order within a group, once
+    the group has run: an interrupted run keeps the groups that finished (not the points of the one running)."""
+    if isinstance(group, bool) or not isinstance(group, int) or group < 1:
+        raise ValueError(f"group: got {group!r}, expected a positive number of points")
+    groups: dict[tuple, list[BatchTask]] = {}
+    for t in tasks:
+        pol = t.policy
+        if not isinstance(pol, str) and t.job is draws_columns and groupable(pol):
+            key = (pol.action_mode, getattr(pol, "normalization", "symlog"), id(t.scenarios), tuple(t.seeds))
+        else:
+            key = ("alone", id(t))
+        groups.setdefault(key, []).append(t)
+    for members in groups.values():
+        for i in range(0, len(members), group):
+            part = members[i : i + group]
+            if len(part) == 1:
+                done(part[0], run_batch(part[0]))
+                continue
+            recs = run_points_draws([t.policy for t in part], part[0].scenarios, part[0].seeds)
+            for t, r in zip(part, recs, strict=True):
+                done(t, _columns(t, r))
+
+
+def _columns(task: BatchTask, records: list[EpisodeRecord]) -> dict[str, list]:
+    """The task's columns (:func:`draws_columns`) from its draws' ``records``."""
     pol = task.policy
-    records = run_draws(pol, task.scenarios, task.seeds, batch=batch)
     n = len(records)
     knob = pol.knob
     cols: dict[str, list] = {
@@ -621,11 +737,14 @@ def run_family_compare(
     log: TextIO | None = None,
     batch: str = "auto",
     runner: Runner | None = None,
+    group: int = 1,
 ) -> FamilyComparison:
     """Every policy point on draws ``first_seed`` … ``first_seed + num_draws − 1`` of the family, one episode
     per draw (module docstring). ``out``, ``resume``, ``progress``, ``fmt``, ``dpi``, ``log``, ``runner`` as in
     :func:`etc_marl.analysis.compare.run_compare`; ``batch`` as in :func:`run_draws`. Each point is one batch
-    of every draw (a random point's stream is seeded by its batch's first seed: one batch keeps its numbers)."""
+    of every draw (a random point's stream is seeded by its batch's first seed: one batch keeps its numbers).
+    ``group`` > 1 (this process only, ``runner`` None, ``batch`` "auto"): up to that many points share a simulator
+    (:func:`run_grouped`, D67; the same numbers), and their batch files are written as each group finishes."""
     from etc_marl.analysis.plots import check_format
 
     fam = as_family(family_spec)
@@ -661,6 +780,11 @@ def run_family_compare(
     store = BatchStore(outdir, resume=resume)
     bar = point_bar(log, len(grid) + n_random + len(learned), f"compare {fam.name}", progress)
     job = draws_columns if batch == "auto" else functools.partial(draws_columns, batch=batch)
+    if isinstance(group, bool) or not isinstance(group, int) or group < 1:
+        raise ValueError(f"group: got {group!r}, expected a positive number of points")
+    local = runner
+    if runner is None and batch == "auto" and group > 1:
+        local = functools.partial(run_grouped, group=group)
 
     def task_of(label: str, pol: Policy) -> BatchTask:
         key = batch_key(f"draws:{batch}", label, what, seeds)
@@ -676,7 +800,7 @@ def run_family_compare(
         return s
 
     def points(pts: list) -> list[Summary]:
-        return run_points(pts, task_of, summary_of, store, COLUMNS, bar, runner)
+        return run_points(pts, task_of, summary_of, store, COLUMNS, bar, local)
 
     first = [(label, make, None) for label, make in grid]
     first += [(learned_label(pol, tag), lambda pol=pol: pol, tag) for pol, tag in zip(learned, tags, strict=True)]
