@@ -311,10 +311,13 @@ def _run_points_batch(
     first = policies[0]
     norm = getattr(first, "normalization", "symlog")
     eta = first.action_mode == "eta"
+    history = bool(getattr(first, "history", False))
     if len(policies) > 1:
         for pol in policies:
             if getattr(pol, "privileged", False) or (pol.action_mode == "eta") != eta:
                 raise ValueError(f"policies: got {pol!r} among others, expected unprivileged ones of one action mode")
+            if bool(getattr(pol, "history", False)) != history:
+                raise ValueError(f"policies: got {pol!r} among others, expected one observation layout (D64)")
             if getattr(pol, "normalization", "symlog") != norm:
                 raise ValueError(f"policies: got {pol!r} among others, expected one normalisation ({norm!r})")
     J, D = len(policies), len(scenarios)
@@ -328,7 +331,8 @@ def _run_points_batch(
         pol.reset(D, scenarios[0], seeds[0])
     sim.reset(list(seeds) * J)
     P[0] = sim.P  # slot 0 belongs to reset (D8)
-    observe = Observer(sim, norm)  # local_observations(sim, norm), its arguments gathered once
+    # local_observations(sim, norm), its arguments gathered once; layout 3 for a policy that reads it (D64)
+    observe = Observer(sim, norm, history=history)
     rows = [slice(j * D, (j + 1) * D) for j in range(J)]
     act = np.empty((B, N), np.float64 if eta else np.bool_)  # every policy's decisions (J > 1)
     for k in range(1, P.shape[0]):
@@ -648,7 +652,8 @@ def run_grouped(
     for t in tasks:
         pol = t.policy
         if not isinstance(pol, str) and t.job is draws_columns and groupable(pol):
-            key = (pol.action_mode, getattr(pol, "normalization", "symlog"), id(t.scenarios), tuple(t.seeds))
+            mode = (pol.action_mode, getattr(pol, "normalization", "symlog"), bool(getattr(pol, "history", False)))
+            key = (*mode, id(t.scenarios), tuple(t.seeds))
         else:
             key = ("alone", id(t))
         groups.setdefault(key, []).append(t)
