@@ -762,7 +762,7 @@ def _compare_family(args: argparse.Namespace, spec, names: list[str]) -> int:
             fmt=args.fmt,
             dpi=args.dpi,
             runner=runner,
-            group=GROUP_POINTS,  # the points in one simulator per system (D67): files as each group finishes
+            group=GROUP_POINTS,  # the points in one simulator per system (D65): files as each group finishes
         )
     if "learned" in names and shipped:
         print(

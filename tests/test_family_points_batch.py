@@ -1,4 +1,4 @@
-"""The points of a family comparison in one simulator (D67): each policy's records are those of its own
+"""The points of a family comparison in one simulator (D65): each policy's records are those of its own
 simulator, the grouped backend gives every task run_local's columns, and what may not share a simulator runs
 alone."""
 

@@ -299,7 +299,7 @@ def _run_points_batch(
     An episode does not depend on the batch it runs in, and policy j sees only its own rows, reset with D
     episodes and the batch's first scenario and seed as when it runs alone: so each policy's records are
     those of a simulator of its own (tests/test_family_points_batch.py), and a slot's simulator, observation
-    and clip run once for every policy (D67). The policies share the action mode and normalisation; none is
+    and clip run once for every policy (D65). The policies share the action mode and normalisation; none is
     privileged (a privileged policy reads the whole simulator).
 
     The loop body is what a family comparison repeats most (≈ 400 000 times for 20 draws, one policy a batch):
@@ -382,7 +382,7 @@ def run_points_draws(
     policies: Sequence[Policy], scenarios: Sequence[Scenario], seeds: Sequence[int]
 ) -> list[list[EpisodeRecord]]:
     """:func:`run_draws` (batch "auto") of every policy, in one simulator per system for every policy together
-    (D67): the same records, in policy and draw order. The policies must be :func:`groupable` and share the
+    (D65): the same records, in policy and draw order. The policies must be :func:`groupable` and share the
     action mode and normalisation."""
     if len(scenarios) != len(seeds):
         raise ValueError(f"seeds: got {len(seeds)}, expected {len(scenarios)} (one per draw)")
@@ -634,14 +634,14 @@ def draws_columns(task: BatchTask, *, batch: str = "auto") -> dict[str, list]:
     return _columns(task, run_draws(task.policy, task.scenarios, task.seeds, batch=batch))
 
 
-#: the points ``etc-marl compare`` runs in one simulator (D67): J·D episodes, a few MB of state each thousand
+#: the points ``etc-marl compare`` runs in one simulator (D65): J·D episodes, a few MB of state each thousand
 GROUP_POINTS = 64
 
 
 def run_grouped(
     tasks: Sequence[BatchTask], done: Callable[[BatchTask, dict], None], *, group: int = GROUP_POINTS
 ) -> None:
-    """A local backend of a family comparison (D67): the tasks whose policies may share a simulator
+    """A local backend of a family comparison (D65): the tasks whose policies may share a simulator
     (:func:`groupable`; same action mode and normalisation, same draws) run together by
     :func:`run_points_draws`, up to ``group`` at a time; every other task alone, as
     :func:`~etc_marl.analysis.batches.run_local` runs it. ``done`` is called in task order within a group, once
@@ -749,7 +749,7 @@ def run_family_compare(
     :func:`etc_marl.analysis.compare.run_compare`; ``batch`` as in :func:`run_draws`. Each point is one batch
     of every draw (a random point's stream is seeded by its batch's first seed: one batch keeps its numbers).
     ``group`` > 1 (this process only, ``runner`` None, ``batch`` "auto"): up to that many points share a simulator
-    (:func:`run_grouped`, D67; the same numbers), and their batch files are written as each group finishes."""
+    (:func:`run_grouped`, D65; the same numbers), and their batch files are written as each group finishes."""
     from etc_marl.analysis.plots import check_format
 
     fam = as_family(family_spec)
