@@ -276,6 +276,8 @@ class BatchSimulator:
         # episodes innermost (D56): the double integrator's SoA slot for the batches that qualify (kernels_soa)
         self._soa = soa.slot_kernel(model_id, B, self.parallel)
         self._soa_scratch = tuple(soa.empty_scratch(N)) if self._soa is not None else ()
+        self._soa_edges = soa.slot_kernel(model_id, B, self.parallel, per_edge=True)  # per-edge estimates (D60)
+        self._soa_escratch: tuple = ()  # sized to the Edges' width on first use (_soa_slot)
         self.dt = sc.dt
         # each agent's D_max [B, N]: the episode's level (the scenario's unless reset(dmax=...) gives another, e.g.
         # domain randomisation) times its scenario's per-agent factors perturbation.levels [B, N]; each episode's
@@ -875,9 +877,28 @@ class BatchSimulator:
         return StepResult(float(last * self.dt), self.P, self.eps0, np.add.reduce(self.delivered, 1), self.diverged)
 
     def _soa_slot(self, bc: np.ndarray, active: np.ndarray, perturbations: tuple) -> bool:
-        """Run the slot with the episodes innermost (D56) if the batch qualifies: the DI, shared estimates, every
-        episode active, none diverged, one clock, one graph (kernels_soa checks the last four); False: not run."""
-        if self._soa is None or self._per_edge:
+        """Run the slot with the episodes innermost (D56; with per-edge estimates D60) if the batch qualifies: the
+        DI, every episode active, none diverged, one clock, one graph (kernels_soa checks the last four); False:
+        not run."""
+        if self._per_edge:
+            if self._soa_edges is None:
+                return False
+            if not self._soa_escratch or self._soa_escratch[2].shape[1] < self._XE.shape[1]:
+                self._soa_escratch = tuple(soa.empty_edge_scratch(self._XE.shape[1]))
+            return self._soa_edges(
+                self._k_episodes,
+                bc,
+                active,
+                perturbations,
+                self._k_missions,
+                self._k_graphs,
+                self._k_params,
+                self._soa_scratch,
+                self._k_outputs,
+                self._soa_escratch,
+                self._k_edges,
+            )
+        if self._soa is None:
             return False
         return self._soa(
             self._k_episodes,
@@ -927,8 +948,10 @@ class BatchSimulator:
             self._bound = (kernel, perturbations, compiled.entry_point, tail)
 
     def _route(self, bc: np.ndarray, active: np.ndarray) -> None:
-        """Per-edge estimates (D38): the channel routes the slot's messages (D37) before the kernel runs."""
-        ch.route(
+        """Per-edge estimates (D38): the channel routes the slot's messages (D37) before the kernel runs. The
+        compiled function of these argument types is found once (as _bind does for the kernel; D61): the
+        dispatcher's typing of its ~20 arrays was half of the router's time at B = 1."""
+        args = (
             self._d_keys,
             self.slots,
             active,
@@ -943,6 +966,13 @@ class BatchSimulator:
             self._content,
             self._version,
         )
+        bound = getattr(self, "_route_bound", None)  # (the channel's state tuple it was found for, entry point)
+        if bound is not None and bound[0] is self._k_chstate and bc.flags.carray and active.flags.carray:
+            bound[1](*args)
+            return
+        ch.route(*args)
+        compiled = ch.route.overloads.get(tuple(ch.route.typeof_pyval(a) for a in args))
+        self._route_bound = (self._k_chstate, compiled.entry_point) if compiled is not None else None
 
     # -- branching: a lookahead from the episodes' current state ----------------------------------------
     #: Every array whose rows are the episodes' state, mission or outputs ([B, …]): what copy_episodes copies.
