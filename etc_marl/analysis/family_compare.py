@@ -45,6 +45,7 @@ preset comparison runs its seeds, so it gives the preset path's numbers.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import json
@@ -91,6 +92,7 @@ from etc_marl.baselines.teacher import LookaheadTeacher, bind_privileged
 from etc_marl.core.metrics import p_tail, r_com, r_com_excl_t0
 from etc_marl.core.observation import Observer
 from etc_marl.core.simulator import BatchSimulator, system_key
+from etc_marl.core.warmup import compile_helper
 from etc_marl.envs.spaces import clip_observations
 from etc_marl.scenario import PRESETS, Scenario, ScenarioError, resolve_scenario
 from etc_marl.scenario.families import FAMILIES, family
@@ -117,6 +119,9 @@ __all__ = [
     "run_draws",
     "run_grouped",
     "run_points_draws",
+    "run_random_points_draws",
+    "soa_repays",
+    "SOA_REPAYS",
     "run_family_compare",
     "table",
 ]
@@ -321,7 +326,9 @@ def _run_points_batch(
             if getattr(pol, "normalization", "symlog") != norm:
                 raise ValueError(f"policies: got {pol!r} among others, expected one normalisation ({norm!r})")
     J, D = len(policies), len(scenarios)
-    sim = BatchSimulator(list(scenarios) * J, parallel=PARALLEL)
+    # the SoA slot only where it repays its compilation within this batch (D67)
+    soa = soa_repays(J * D, scenarios[0].N, max(sc.num_slots for sc in scenarios))
+    sim = BatchSimulator(list(scenarios) * J, parallel=PARALLEL, soa_slot=soa)
     B, N = sim.B, sim.N
     S = np.array(sim.episode_num_slots)  # [B]
     P = np.empty((int(S.max()), B))  # [S_max, B] P(q,t) at the slot ends (rows past an episode's T: not read)
@@ -368,6 +375,19 @@ def _run_points_batch(
     ]
 
 
+#: the agent-slots a batch must hold for the episodes-innermost slot (D56) to repay its first compilation within
+#: it (D67): ≈ 20 s of CPU to compile (the 2-core machine of 2026-12-22) against ≈ 0.4 µs saved per agent-slot
+#: (0.73 → 0.30 µs, docs/PERFORMANCE.md "Episodes innermost"); a family comparison's batches hold ≈ 10⁶ at most
+SOA_REPAYS = 50_000_000
+
+
+def soa_repays(num_episodes: int, N: int, num_slots: int) -> bool:
+    """Whether a batch of ``num_episodes`` episodes of N agents and at most ``num_slots`` slots may try the SoA
+    slot (D67): its work B·N·S (an upper bound of what the SoA slot would run: it runs only while the batch
+    qualifies) is at least :data:`SOA_REPAYS` agent-slots. The numbers are the same either way (D56)."""
+    return num_episodes * N * num_slots >= SOA_REPAYS
+
+
 def groupable(policy: Policy) -> bool:
     """Whether ``policy`` may share a simulator with other points (:func:`_run_points_batch`): its decisions
     on an episode depend on that episode's observations alone — not a privileged policy (it reads the whole
@@ -389,8 +409,29 @@ def run_points_draws(
     for pol in policies:
         if not groupable(pol):
             raise ValueError(f"policies: got {pol!r}, expected policies that may share a simulator (groupable)")
+    return _points_draws(policies, scenarios, seeds, by_law=False)
+
+
+def run_random_points_draws(
+    policies: Sequence[RandomRate], scenarios: Sequence[Scenario], seeds: Sequence[int]
+) -> list[list[EpisodeRecord]]:
+    """:func:`run_draws` of every random point, in one simulator per batch of :func:`run_draws` for every point
+    together (D68): the same records, in policy and draw order. Each point's stream is seeded by its batch's first
+    seed and draws [D, N] numbers a slot, alone or beside other points (it is reset with its own D rows and called
+    on them), so only the batches must be those it runs alone: the batches of before D36 (``by_law``)."""
+    if len(scenarios) != len(seeds):
+        raise ValueError(f"seeds: got {len(seeds)}, expected {len(scenarios)} (one per draw)")
+    for pol in policies:
+        if not isinstance(pol, RandomRate):
+            raise ValueError(f"policies: got {pol!r}, expected random points (RandomRate)")
+    return _points_draws(policies, scenarios, seeds, by_law=True)
+
+
+def _points_draws(
+    policies: Sequence[Policy], scenarios: Sequence[Scenario], seeds: Sequence[int], *, by_law: bool
+) -> list[list[EpisodeRecord]]:
     out: list[list[EpisodeRecord | None]] = [[None] * len(scenarios) for _ in policies]
-    for idx in batches(scenarios, "auto"):
+    for idx in batches(scenarios, "auto", by_law=by_law):
         recs = _run_points_batch(policies, [scenarios[d] for d in idx], [int(seeds[d]) for d in idx])
         for j, rj in enumerate(recs):
             for d, rec in zip(idx, rj, strict=True):
@@ -651,9 +692,9 @@ def run_grouped(
     groups: dict[tuple, list[BatchTask]] = {}
     for t in tasks:
         pol = t.policy
-        if not isinstance(pol, str) and t.job is draws_columns and groupable(pol):
+        if not isinstance(pol, str) and t.job is draws_columns and (groupable(pol) or isinstance(pol, RandomRate)):
             mode = (pol.action_mode, getattr(pol, "normalization", "symlog"), bool(getattr(pol, "history", False)))
-            key = (*mode, id(t.scenarios), tuple(t.seeds))
+            key = (isinstance(pol, RandomRate), *mode, id(t.scenarios), tuple(t.seeds))  # random among random (D68)
         else:
             key = ("alone", id(t))
         groups.setdefault(key, []).append(t)
@@ -663,7 +704,8 @@ def run_grouped(
             if len(part) == 1:
                 done(part[0], run_batch(part[0]))
                 continue
-            recs = run_points_draws([t.policy for t in part], part[0].scenarios, part[0].seeds)
+            run = run_random_points_draws if isinstance(part[0].policy, RandomRate) else run_points_draws
+            recs = run([t.policy for t in part], part[0].scenarios, part[0].seeds)
             for t, r in zip(part, recs, strict=True):
                 done(t, _columns(t, r))
 
@@ -809,7 +851,9 @@ def run_family_compare(
 
     first = [(label, make, None) for label, make in grid]
     first += [(learned_label(pol, tag), lambda pol=pol: pol, tag) for pol, tag in zip(learned, tags, strict=True)]
-    summaries = points(first)
+    # on an empty numba cache a helper process compiles the observation while this one compiles the slot (D67)
+    with compile_helper(scenarios[0]) if runner is None else contextlib.nullcontext():
+        summaries = points(first)
     if "random" in names:
         # Bernoulli at the mean per-slot rate each analytic point reached over the draws (t = 0 excluded)
         rates = distinct_rates([_slot_rate(s, scenarios) for s in summaries if s.policy == "analytic"])

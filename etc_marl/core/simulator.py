@@ -193,6 +193,9 @@ class BatchSimulator:
         bound: |state| beyond which an episode is ended as diverged.
         per_edge: keep one estimate per directed edge even when every channel is perfect (the shared path's
             numbers, bit for bit, at the per-edge cost); default: when a channel loses or delays (D38).
+        soa_slot: let a double-integrator batch of ≥ kernels_soa.SOA_MIN_B episodes try the episodes-innermost slot
+            (D56; the same numbers bit for bit); False: the present kernel only, so the SoA slot is never compiled
+            for it — for a batch too small or short to repay that compilation on a first run (D67).
     """
 
     def __init__(
@@ -203,6 +206,7 @@ class BatchSimulator:
         parallel: bool | None = None,
         bound: float = DEFAULT_BOUND,
         per_edge: bool | None = None,
+        soa_slot: bool = True,
     ):
         if isinstance(scenario, Sequence) and not isinstance(scenario, str):
             missions = [resolve_scenario(s) for s in scenario]
@@ -274,9 +278,10 @@ class BatchSimulator:
             else kn.for_model(kn.slot_serial, model_id)
         )
         # episodes innermost (D56): the double integrator's SoA slot for the batches that qualify (kernels_soa)
-        self._soa = soa.slot_kernel(model_id, B, self.parallel)
+        # (soa_slot False: never, D67)
+        self._soa = soa.slot_kernel(model_id, B, self.parallel) if soa_slot else None
         self._soa_scratch = tuple(soa.empty_scratch(N)) if self._soa is not None else ()
-        self._soa_edges = soa.slot_kernel(model_id, B, self.parallel, per_edge=True)  # per-edge estimates (D60)
+        self._soa_edges = soa.slot_kernel(model_id, B, self.parallel, per_edge=True) if soa_slot else None  # D60
         self._soa_escratch: tuple = ()  # sized to the Edges' width on first use (_soa_slot)
         self.dt = sc.dt
         # each agent's D_max [B, N]: the episode's level (the scenario's unless reset(dmax=...) gives another, e.g.
