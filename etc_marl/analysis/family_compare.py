@@ -392,7 +392,7 @@ def groupable(policy: Policy) -> bool:
     """Whether ``policy`` may share a simulator with other points (:func:`_run_points_batch`): its decisions
     on an episode depend on that episode's observations alone — not a privileged policy (it reads the whole
     simulator), not a random one (its stream follows its rows and batches), not a learned one (its own
-    module's business)."""
+    module's business). Random points may share one with each other (:func:`run_random_points_draws`, D68)."""
     from etc_marl.baselines.learned import LearnedPolicy
 
     return not (getattr(policy, "privileged", False) or isinstance(policy, RandomRate | LearnedPolicy))
@@ -684,7 +684,8 @@ def run_grouped(
 ) -> None:
     """A local backend of a family comparison (D65): the tasks whose policies may share a simulator
     (:func:`groupable`; same action mode and normalisation, same draws) run together by
-    :func:`run_points_draws`, up to ``group`` at a time; every other task alone, as
+    :func:`run_points_draws`, up to ``group`` at a time; the random points with each other alike
+    (:func:`run_random_points_draws`, D68); every other task alone, as
     :func:`~etc_marl.analysis.batches.run_local` runs it. ``done`` is called in task order within a group, once
     the group has run: an interrupted run keeps the groups that finished (not the points of the one running)."""
     if isinstance(group, bool) or not isinstance(group, int) or group < 1:
