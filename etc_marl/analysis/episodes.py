@@ -128,6 +128,7 @@ def run_episodes(
         lam=lam,
         obs_normalization=obs_normalization,
         eta_max=eta_max,
+        history=bool(getattr(pol, "history", False)),  # a layout-3 policy reads the history fields (D64)
     )
     sim = core.sim
     S = sc.num_slots

@@ -48,6 +48,8 @@ class EnvConfig:
     """|state| beyond which an episode counts as diverged and stops"""
     randomize: dict | None = None
     """domain randomisation per episode: {"dmax": [lo, hi]}, {"position_noise": σ} or both (default: none)"""
+    history: bool = False
+    """each agent also observes its neighbours' messages as it counted them: observation layout 3 (D64)"""
 
     def kwargs(self) -> dict:
         """The keyword arguments of SharedPolicyVecEnv (FormationBatch's and ``unit_eta``)."""

@@ -33,7 +33,7 @@ import numpy as np
 
 from etc_marl.core.layout import LHS1, LHS2, RHS1, RHS2
 from etc_marl.core.metrics import r_com
-from etc_marl.core.observation import Observer, check_normalization, obs_dim
+from etc_marl.core.observation import Observer, check_history, check_normalization, obs_dim
 from etc_marl.core.reference import agent_targets
 from etc_marl.core.simulator import DEFAULT_BOUND, BatchSimulator, episode_seeds
 from etc_marl.envs.actions import ActionSpec, agent_namer, validate, validate_one
@@ -109,6 +109,10 @@ class FormationBatch:
             scenario's initial positions, heading excluded), or both.
         p_scale: ``None`` (the paper's P in the reward) or c > 0 for the compressed cost c·log(1 + P/c)
             (module docstring).
+        history: ``False`` (layout 1, or 2 over a channel with acknowledgements) or ``True``: each agent's view
+            also holds what it can count of its neighbours' messages — the slots since it last heard any of
+            them, their mean over its neighbours, and its degree (observation layout 3, D64) —, [B, N, 28].
+            Only over a perfect channel without delay (a ValueError names the channel otherwise).
     """
 
     def __init__(
@@ -129,6 +133,7 @@ class FormationBatch:
         w_e: float = 0.0,
         randomize: dict | None = None,
         p_scale: float | None = None,
+        history: bool = False,
     ):
         fam = resolve_family(scenario)
         B = num_envs
@@ -191,7 +196,12 @@ class FormationBatch:
         #: decisions per episode [B]: T/Δt − 1 of its scenario, capped by max_cycles
         self.limits = np.zeros(B, dtype=np.int64)
         self._shares = np.zeros((B, 0, 0))  # per-episode shares of P (missions: _installed)
-        self.obs_dim = obs_dim(sc.channel.ack)  # layout 2 over a channel with acknowledgements (D40)
+        if not isinstance(history, bool | np.bool_):
+            raise ValueError(f"history: got {history!r}, expected True or False")
+        #: each agent's view holds layout 3's history fields (D64)
+        self.history = bool(history)
+        # layout 2 over a channel with acknowledgements (D40), layout 3 with the history fields (D64)
+        self.obs_dim = obs_dim(sc.channel.ack, self.history)
         self.randomize = self._check_randomize(randomize)
         self._observer: Observer | None = None  # local_observations of self.sim, its arguments gathered once
         self._bind(sc)
@@ -200,6 +210,8 @@ class FormationBatch:
         """Run ``sc`` in every episode from now on: a new simulator and what the rewards read from the scenario
         (its graph's shares of P, α_i, the horizon)."""
         self.sim = BatchSimulator(sc, len(self.steps), bound=self.bound)
+        if self.history:  # refused over a lossy or delayed channel, here rather than at the first observation
+            check_history(self.sim)
         self.B, self.N = self.sim.B, self.sim.N
         self.alpha = sc.alpha  # α_i = Σ_j k_ij [N]
         limit = sc.num_slots - 1
@@ -290,6 +302,8 @@ class FormationBatch:
             self.sim.reset(seeds, episodes=idx, **kwargs)
             if drawn is not None:
                 self._installed(idx, drawn)
+                if self.history:  # a family may draw the channel: each draw's is checked (D64)
+                    check_history(self.sim)
         else:
             self.sim.reset(seed, episodes=episodes)
         if episodes is None:
@@ -366,11 +380,11 @@ class FormationBatch:
 
     # -- outputs ---------------------------------------------------------------------------------------
     def observations(self) -> np.ndarray:
-        """Every agent's local view [B, N, OBS_DIM] (float32), inside the declared bound of
+        """Every agent's local view [B, N, obs_dim] (float32), inside the declared bound of
         :mod:`etc_marl.envs.spaces`."""
         observe = self._observer
         if observe is None or observe.sim is not self.sim or observe.normalization != self.obs_normalization:
-            observe = self._observer = Observer(self.sim, self.obs_normalization)
+            observe = self._observer = Observer(self.sim, self.obs_normalization, history=self.history)
         return clip_observations(observe(), self.obs_normalization)
 
     def tracking_errors(self) -> np.ndarray:

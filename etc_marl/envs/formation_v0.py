@@ -36,7 +36,9 @@ checks each agent's action when it is given.
 :mod:`etc_marl.envs.spaces`. The 25 entries are the local view of :mod:`etc_marl.core.observation` — only
 what agent i itself can compute in the paper's distributed setting, no other agent's true state and no
 episode clock. Its fields are ``etc_marl.core.observation.FIELDS`` at ``SLICES``, their meanings
-``etc_marl.envs.fields.MEANINGS``; the table in docs/ENVIRONMENT.md is rendered from them. ``state()``
+``etc_marl.envs.fields.MEANINGS``; the table in docs/ENVIRONMENT.md is rendered from them. With
+``history=True`` the view has 28 entries (layout 3, D64: the slots since the agent last heard a neighbour,
+their mean over its neighbours, its degree; a perfect channel only). ``state()``
 (``state_space``, for centralised critics) holds every agent's (q, q̇, q̂, q̂̇) and P(q, t).
 
 ## Rewards
@@ -80,7 +82,7 @@ leaves ``bound``. Every agent ends together; ``env.agents`` is then empty.
 ``"rgb_array"`` or ``"human"``; ``kwargs`` are the keyword arguments of :class:`etc_marl.envs.core.FormationBatch`,
 described there with their defaults (``action_mode="broadcast"``, ``reward_mode="team"``, ``w_P=1.0``,
 ``w_eps=1.0``, ``lam=0.01``, ``eta_max=None``, ``obs_normalization="symlog"``, ``divergence_penalty=100.0``,
-``max_cycles=None``, ``bound=1e6``, ``w_e=0.0``, ``randomize=None``, ``p_scale=None``).
+``max_cycles=None``, ``bound=1e6``, ``w_e=0.0``, ``randomize=None``, ``p_scale=None``, ``history=False``).
 Infos per agent: ``broadcast`` (sent this slot), ``P``, ``messages`` (the agent's so far), ``r_com`` (the
 team's so far, %), ``margin1``, ``margin2`` (raw), ``diverged``.
 
@@ -90,7 +92,8 @@ team's so far, %), ``margin1``, ``margin2`` (raw), ``diverged``.
   (it was (−inf, inf); the values are unchanged except a raw entry beyond float32, now clipped to it);
   invalid actions raise the one ActionError; ``env()`` checks each action itself instead of PettingZoo's
   ``AssertOutOfBoundsWrapper`` (AssertionError) / ``ClipOutOfBoundsWrapper`` (silently clipped η);
-  seeds of any integral type; ``scenario`` may be a scenario family, drawn at every reset.
+  seeds of any integral type; ``scenario`` may be a scenario family, drawn at every reset; ``history=True``
+  gives the 28-entry view of observation layout 3 (off by default: the 25 entries as before).
 """
 
 from __future__ import annotations

@@ -24,6 +24,7 @@ episode 1``), the value and the expected space, before anything changes (:mod:`e
 ``obs_normalization="none"`` (the bound and why it holds: :mod:`etc_marl.envs.spaces`): the N agents'
 local views, agent-major. Each view's fields are ``etc_marl.core.observation.FIELDS`` at ``SLICES``; their
 meanings are ``etc_marl.envs.fields.MEANINGS`` (the table in docs/ENVIRONMENT.md is rendered from them).
+With ``history=True``, (N·28,): each view in observation layout 3 (D64).
 
 ## Rewards
 

@@ -22,7 +22,7 @@ the value and the space before anything changes — the one error of every form 
 ``Box(-1000, 1000, (25,), float32)`` per sub-env with symlog normalisation (±3.4e38 with
 ``obs_normalization="none"``; the bound: :mod:`etc_marl.envs.spaces`): agent i's local view, whose fields
 are ``etc_marl.core.observation.FIELDS`` at ``SLICES`` with the meanings of ``etc_marl.envs.fields.MEANINGS``
-(rendered as the table of docs/ENVIRONMENT.md).
+(rendered as the table of docs/ENVIRONMENT.md); (28,) with ``history=True`` (layout 3, D64).
 
 ## Rewards
 

@@ -38,7 +38,7 @@ import numpy as np
 
 from etc_marl.analysis.evaluation import evaluate
 from etc_marl.baselines.learned import FORMAT, LearnedPolicy
-from etc_marl.core.observation import OBS_DIM_ACK, layout
+from etc_marl.core.observation import OBS_DIM_ACK, OBS_DIM_HISTORY, layout
 from etc_marl.envs.core import ACTION_MODES
 from etc_marl.learning.config import PPO_DEFAULTS, FrontConfig, TrainConfig, configure
 from etc_marl.scenario import Scenario, ScenarioError, resolve_scenario
@@ -107,8 +107,11 @@ def export_policy(model, path: str | Path, meta: dict) -> Path:
     if log_std is not None:
         arrays["log_std"] = log_std
     atomic_write(path, lambda fh: np.savez(fh, **arrays))
-    # layout 2 when the policy was trained on acknowledgements (D40): its input is the wider view
-    side = {"format": FORMAT, "activation": act, "obs_layout": layout(layers[0][0].shape[1] == OBS_DIM_ACK), **meta}
+    # layout 2 when the policy was trained on acknowledgements (D40), 3 with the history fields (D64): its input's
+    # width says which
+    width = layers[0][0].shape[1]
+    lay = layout(width == OBS_DIM_ACK, history=width == OBS_DIM_HISTORY)
+    side = {"format": FORMAT, "activation": act, "obs_layout": lay, **meta}
     atomic_write(path.with_suffix(".json"), json.dumps(side, indent=2))
     return path
 
