@@ -313,333 +313,151 @@ def _episode_slot(b, w, ep, broadcast, dist, missions, graphs, prm, scratch, out
     ep.slots[b] += 1
 
 
-@njit(cache=True, _nrt=False)
-def slot_serial(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs):
-    """One slot of every active episode, one after the other.
+# The entry points: six (slot serial / threaded, observe; shared estimates / per-edge ones), made from four
+# definitions below (the serial and threaded slot are one, with `loop` range or prange) three times each by
+# _entry_points: the generic ones (the model id a run-time value, Params.model, read inside every formula; both
+# models' formulas compiled) and each model's own (D58: the model id a literal at compile time, so the other model's
+# formulas are never compiled in and n, p are constants: for the DI the 3-tuples' third components and the
+# `if n == 3` branches fold away, for the ship n = 3, p = 16). The same arithmetic, so the same bits; a one-model
+# run (the README's main job is DI alone) compiles half the code. for_model picks them.
+#
+# `model` (None: the generic ones), `loop` and `parallel` are closure variables, compile-time constants to numba:
+# the `model is None` and `parallel` tests are pruned before typing, the models' own entry points pass on a literal,
+# and numba's parfor pass takes a closure's prange as it takes the global one. Each closure comes from its own call
+# of a maker (a closure made in a loop would read the loop's last value when numba compiles it, lazily). numba's
+# on-disk cache (0.68, numba.core.caching) names a function's index file after its __qualname__ and first line and
+# keys its entries by signature, CPU and the hashes of the bytecode and of the closure's cell contents. The closures
+# of one definition share that line and signature, so each is given its own __qualname__ (slot_serial,
+# slot_serial_di, slot_parallel_ss, …) before njit reads it: each then has its own index and data files, as
+# separate definitions had. Left as <locals> names, they would share one index, kept apart by the closure's hash
+# alone, and two processes compiling two models into an empty cache at once could leave an index entry naming the
+# other's data file (IndexDataCacheFile.save writes the index and the data in two steps); their compiled symbols,
+# named from the qualname, would also be alike.
+def _slots(model: int | None, loop, parallel: bool) -> tuple:
+    """The slot's entry points (shared estimates, per-edge ones) for ``model`` (None: any), looping over the
+    episodes with ``loop`` (range; prange, with ``parallel``)."""
 
-    episodes, perturbations, missions, graphs, params, scratch, outputs: the structures of
-    :mod:`etc_marl.core.kernel_args` (and formation.Graphs) as plain tuples; broadcast [B, N] bool, the
-    decisions for this slot; active [B] bool, the episodes to step. Each active episode's clock advances by
-    one slot and ``outputs`` holds what the slot produced at its end. The model id is a run-time value here;
-    the simulator calls each model's own entry points (:func:`for_model`, D58), these are their peer.
-    """
-    # named again on entry, one statement each: to pass a namedtuple into a prange body, numba (0.68) looks up
-    # the call that built it, and finds none behind a tuple unpacking or a helper's return value
-    ep = Episodes(*episodes)
-    dist = Perturbations(*perturbations)
-    msn = Missions(*missions)
-    grs = Graphs(*graphs)
-    prm = Params(*params)
-    scr = Scratch(*scratch)
-    out = Outputs(*outputs)
-    for b in range(ep.X.shape[0]):
-        # the others (finished, or held while others are reset) are left as they are; tested here, not inside the
-        # call, whose ~30 array arguments cost ≈ 45 ns even to return at once: a batch of mixed horizons or an
-        # autoreset holds many inactive episodes
-        if active[b]:
-            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, None, prm.model)
+    def slot(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs):
+        """One slot of every active episode: one after the other (slot_serial), or spread over threads with
+        ``prange`` (slot_parallel).
 
+        episodes, perturbations, missions, graphs, params, scratch, outputs: the structures of
+        :mod:`etc_marl.core.kernel_args` (and formation.Graphs) as plain tuples; broadcast [B, N] bool, the
+        decisions for this slot; active [B] bool, the episodes to step. Each active episode's clock advances by
+        one slot and ``outputs`` holds what the slot produced at its end. The model id is a run-time value here;
+        the simulator calls each model's own entry points (:func:`for_model`, D58), these are their peer.
+        """
+        # named again on entry, one statement each: to pass a namedtuple into a prange body, numba (0.68) looks up
+        # the call that built it, and finds none behind a tuple unpacking or a helper's return value
+        ep = Episodes(*episodes)
+        dist = Perturbations(*perturbations)
+        msn = Missions(*missions)
+        grs = Graphs(*graphs)
+        prm = Params(*params)
+        scr = Scratch(*scratch)
+        out = Outputs(*outputs)
+        m = prm.model if model is None else model
+        for b in loop(ep.X.shape[0]):
+            # the others (finished, or held while others are reset) are left as they are; tested here, not inside
+            # the call, whose ~30 array arguments cost ≈ 45 ns even to return at once: a batch of mixed horizons or
+            # an autoreset holds many inactive episodes
+            if active[b]:
+                w = get_thread_id() if parallel else 0  # the thread's scratch
+                _episode_slot(b, w, ep, broadcast, dist, msn, grs, prm, scr, out, None, m)
 
-@njit(cache=True, _nrt=False, parallel=True)
-def slot_parallel(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs):
-    """As :func:`slot_serial`, episodes spread over threads with ``prange``."""
-    ep = Episodes(*episodes)
-    dist = Perturbations(*perturbations)
-    msn = Missions(*missions)
-    grs = Graphs(*graphs)
-    prm = Params(*params)
-    scr = Scratch(*scratch)
-    out = Outputs(*outputs)
-    for b in prange(ep.X.shape[0]):
-        if active[b]:  # as in slot_serial
-            _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, None, prm.model)
+    # the entry points of the per-edge estimates (D38): as the shared ones, with the Edges (edges) last
+    def slot_edges(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs, edges):
+        """:func:`slot_serial` / :func:`slot_parallel` with one estimate per directed edge (``edges``: the Edges as
+        a plain tuple)."""
+        ep = Episodes(*episodes)
+        dist = Perturbations(*perturbations)
+        msn = Missions(*missions)
+        grs = Graphs(*graphs)
+        prm = Params(*params)
+        scr = Scratch(*scratch)
+        out = Outputs(*outputs)
+        edg = Edges(*edges)
+        m = prm.model if model is None else model
+        for b in loop(ep.X.shape[0]):
+            if active[b]:
+                w = get_thread_id() if parallel else 0
+                _episode_slot(b, w, ep, broadcast, dist, msn, grs, prm, scr, out, edg, m)
 
-
-@njit(cache=True, _nrt=False)
-def observe(episodes, times, missions, graphs, params, scratch, outputs):
-    """P, ‖ε₀‖, ḡ, s̄ and Theorem 1's sides of every episode at its time times[b] [B], without integrating
-    (the other arguments as :func:`slot_serial`)."""
-    ep = Episodes(*episodes)
-    msn = Missions(*missions)
-    grs = Graphs(*graphs)
-    prm = Params(*params)
-    scr = Scratch(*scratch)
-    out = Outputs(*outputs)
-    Y = scr.Y[0]
-    for b in range(ep.X.shape[0]):
-        agents = _episode_agents(msn, b)
-        graph = episode_graph(grs, b)
-        _observe_episode(b, ep.X[b], None, None, times[b], ep.q1s0, agents, graph, prm, Y, out, prm.model)
-
-
-# The entry points of the per-edge estimates (D38): as the three above, with the Edges (edges) last.
-@njit(cache=True, _nrt=False)
-def slot_serial_edges(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs, edges):
-    """:func:`slot_serial` with one estimate per directed edge (``edges``: the Edges as a plain tuple)."""
-    ep = Episodes(*episodes)
-    dist = Perturbations(*perturbations)
-    msn = Missions(*missions)
-    grs = Graphs(*graphs)
-    prm = Params(*params)
-    scr = Scratch(*scratch)
-    out = Outputs(*outputs)
-    edg = Edges(*edges)
-    for b in range(ep.X.shape[0]):
-        if active[b]:
-            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, edg, prm.model)
+    return slot, slot_edges
 
 
-@njit(cache=True, _nrt=False, parallel=True)
-def slot_parallel_edges(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs, edges):
-    """:func:`slot_parallel` with one estimate per directed edge."""
-    ep = Episodes(*episodes)
-    dist = Perturbations(*perturbations)
-    msn = Missions(*missions)
-    grs = Graphs(*graphs)
-    prm = Params(*params)
-    scr = Scratch(*scratch)
-    out = Outputs(*outputs)
-    edg = Edges(*edges)
-    for b in prange(ep.X.shape[0]):
-        if active[b]:
-            _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, edg, prm.model)
+def _observers(model: int | None) -> tuple:
+    """The observation's entry points (shared estimates, per-edge ones) for ``model`` (None: any)."""
+
+    def observe(episodes, times, missions, graphs, params, scratch, outputs):
+        """P, ‖ε₀‖, ḡ, s̄ and Theorem 1's sides of every episode at its time times[b] [B], without integrating
+        (the other arguments as :func:`slot_serial`)."""
+        ep = Episodes(*episodes)
+        msn = Missions(*missions)
+        grs = Graphs(*graphs)
+        prm = Params(*params)
+        scr = Scratch(*scratch)
+        out = Outputs(*outputs)
+        m = prm.model if model is None else model
+        Y = scr.Y[0]
+        for b in range(ep.X.shape[0]):
+            agents = _episode_agents(msn, b)
+            graph = episode_graph(grs, b)
+            _observe_episode(b, ep.X[b], None, None, times[b], ep.q1s0, agents, graph, prm, Y, out, m)
+
+    def observe_edges(episodes, times, missions, graphs, params, scratch, outputs, edges):
+        """:func:`observe` with one estimate per directed edge."""
+        ep = Episodes(*episodes)
+        msn = Missions(*missions)
+        grs = Graphs(*graphs)
+        prm = Params(*params)
+        scr = Scratch(*scratch)
+        out = Outputs(*outputs)
+        edg = Edges(*edges)
+        m = prm.model if model is None else model
+        Y = scr.Y[0]
+        for b in range(ep.X.shape[0]):
+            agents = _episode_agents(msn, b)
+            graph = episode_graph(grs, b)
+            _observe_episode(b, ep.X[b], edg.X[b], edg.rows, times[b], ep.q1s0, agents, graph, prm, Y, out, m)
+
+    return observe, observe_edges
 
 
-@njit(cache=True, _nrt=False)
-def observe_edges(episodes, times, missions, graphs, params, scratch, outputs, edges):
-    """:func:`observe` with one estimate per directed edge."""
-    ep = Episodes(*episodes)
-    msn = Missions(*missions)
-    grs = Graphs(*graphs)
-    prm = Params(*params)
-    scr = Scratch(*scratch)
-    out = Outputs(*outputs)
-    edg = Edges(*edges)
-    Y = scr.Y[0]
-    for b in range(ep.X.shape[0]):
-        agents = _episode_agents(msn, b)
-        graph = episode_graph(grs, b)
-        _observe_episode(b, ep.X[b], edg.X[b], edg.rows, times[b], ep.q1s0, agents, graph, prm, Y, out, prm.model)
+def _entry_points(model: int | None, suffix: str) -> tuple:
+    """The six entry points (slot_serial, slot_parallel, observe, slot_serial_edges, slot_parallel_edges,
+    observe_edges) for model id ``model`` alone, or for any model (None: the generic ones), named with ``suffix``
+    appended; compiled lazily, on first call."""
+    serial, serial_edges = _slots(model, range, False)
+    threaded, threaded_edges = _slots(model, prange, True)
+    observe, observe_edges = _observers(model)
+    made = []
+    for name, fn, parallel in (
+        ("slot_serial", serial, False),
+        ("slot_parallel", threaded, True),
+        ("observe", observe, False),
+        ("slot_serial_edges", serial_edges, False),
+        ("slot_parallel_edges", threaded_edges, True),
+        ("observe_edges", observe_edges, False),
+    ):
+        if model is not None:
+            fn.__doc__ = f":func:`{name}` for model id {model} alone (Params.model must be it)."
+        fn.__name__ = fn.__qualname__ = name + suffix  # before njit: the cache's file names (above)
+        made.append(njit(cache=True, _nrt=False, parallel=parallel)(fn))
+    return tuple(made)
 
 
-# The double integrator's own entry points: as the six above with the model fixed at compile time (the integer
-# literal DI), so that the ship's formulas are never compiled into them and n = p = 2 are constants (the
-# 3-tuples' third components and the `if n == 3` branches fold away). The same arithmetic, so the same bits; a
-# DI-only run (the README's main job) compiles half the code. for_model picks them.
-@njit(cache=True, _nrt=False)
-def slot_serial_di(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs):
-    """:func:`slot_serial` for the double integrator (params' model must be DI)."""
-    ep = Episodes(*episodes)
-    dist = Perturbations(*perturbations)
-    msn = Missions(*missions)
-    grs = Graphs(*graphs)
-    prm = Params(*params)
-    scr = Scratch(*scratch)
-    out = Outputs(*outputs)
-    for b in range(ep.X.shape[0]):
-        if active[b]:
-            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, None, DI)
-
-
-@njit(cache=True, _nrt=False, parallel=True)
-def slot_parallel_di(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs):
-    """:func:`slot_parallel` for the double integrator."""
-    ep = Episodes(*episodes)
-    dist = Perturbations(*perturbations)
-    msn = Missions(*missions)
-    grs = Graphs(*graphs)
-    prm = Params(*params)
-    scr = Scratch(*scratch)
-    out = Outputs(*outputs)
-    for b in prange(ep.X.shape[0]):
-        if active[b]:
-            _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, None, DI)
-
-
-@njit(cache=True, _nrt=False)
-def observe_di(episodes, times, missions, graphs, params, scratch, outputs):
-    """:func:`observe` for the double integrator."""
-    ep = Episodes(*episodes)
-    msn = Missions(*missions)
-    grs = Graphs(*graphs)
-    prm = Params(*params)
-    scr = Scratch(*scratch)
-    out = Outputs(*outputs)
-    Y = scr.Y[0]
-    for b in range(ep.X.shape[0]):
-        agents = _episode_agents(msn, b)
-        graph = episode_graph(grs, b)
-        _observe_episode(b, ep.X[b], None, None, times[b], ep.q1s0, agents, graph, prm, Y, out, DI)
-
-
-@njit(cache=True, _nrt=False)
-def slot_serial_edges_di(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs, edges):
-    """:func:`slot_serial_edges` for the double integrator."""
-    ep = Episodes(*episodes)
-    dist = Perturbations(*perturbations)
-    msn = Missions(*missions)
-    grs = Graphs(*graphs)
-    prm = Params(*params)
-    scr = Scratch(*scratch)
-    out = Outputs(*outputs)
-    edg = Edges(*edges)
-    for b in range(ep.X.shape[0]):
-        if active[b]:
-            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, edg, DI)
-
-
-@njit(cache=True, _nrt=False, parallel=True)
-def slot_parallel_edges_di(
-    episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs, edges
-):
-    """:func:`slot_parallel_edges` for the double integrator."""
-    ep = Episodes(*episodes)
-    dist = Perturbations(*perturbations)
-    msn = Missions(*missions)
-    grs = Graphs(*graphs)
-    prm = Params(*params)
-    scr = Scratch(*scratch)
-    out = Outputs(*outputs)
-    edg = Edges(*edges)
-    for b in prange(ep.X.shape[0]):
-        if active[b]:
-            _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, edg, DI)
-
-
-@njit(cache=True, _nrt=False)
-def observe_edges_di(episodes, times, missions, graphs, params, scratch, outputs, edges):
-    """:func:`observe_edges` for the double integrator."""
-    ep = Episodes(*episodes)
-    msn = Missions(*missions)
-    grs = Graphs(*graphs)
-    prm = Params(*params)
-    scr = Scratch(*scratch)
-    out = Outputs(*outputs)
-    edg = Edges(*edges)
-    Y = scr.Y[0]
-    for b in range(ep.X.shape[0]):
-        agents = _episode_agents(msn, b)
-        graph = episode_graph(grs, b)
-        _observe_episode(b, ep.X[b], edg.X[b], edg.rows, times[b], ep.q1s0, agents, graph, prm, Y, out, DI)
-
-
-# The surface ship's own entry points (D58): as the DI's, with the literal SS (n = 3, p = 16 constants).
-@njit(cache=True, _nrt=False)
-def slot_serial_ss(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs):
-    """:func:`slot_serial` for the surface ship (params' model must be SS)."""
-    ep = Episodes(*episodes)
-    dist = Perturbations(*perturbations)
-    msn = Missions(*missions)
-    grs = Graphs(*graphs)
-    prm = Params(*params)
-    scr = Scratch(*scratch)
-    out = Outputs(*outputs)
-    for b in range(ep.X.shape[0]):
-        if active[b]:
-            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, None, SS)
-
-
-@njit(cache=True, _nrt=False, parallel=True)
-def slot_parallel_ss(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs):
-    """:func:`slot_parallel` for the surface ship."""
-    ep = Episodes(*episodes)
-    dist = Perturbations(*perturbations)
-    msn = Missions(*missions)
-    grs = Graphs(*graphs)
-    prm = Params(*params)
-    scr = Scratch(*scratch)
-    out = Outputs(*outputs)
-    for b in prange(ep.X.shape[0]):
-        if active[b]:
-            _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, None, SS)
-
-
-@njit(cache=True, _nrt=False)
-def observe_ss(episodes, times, missions, graphs, params, scratch, outputs):
-    """:func:`observe` for the surface ship."""
-    ep = Episodes(*episodes)
-    msn = Missions(*missions)
-    grs = Graphs(*graphs)
-    prm = Params(*params)
-    scr = Scratch(*scratch)
-    out = Outputs(*outputs)
-    Y = scr.Y[0]
-    for b in range(ep.X.shape[0]):
-        agents = _episode_agents(msn, b)
-        graph = episode_graph(grs, b)
-        _observe_episode(b, ep.X[b], None, None, times[b], ep.q1s0, agents, graph, prm, Y, out, SS)
-
-
-@njit(cache=True, _nrt=False)
-def slot_serial_edges_ss(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs, edges):
-    """:func:`slot_serial_edges` for the surface ship."""
-    ep = Episodes(*episodes)
-    dist = Perturbations(*perturbations)
-    msn = Missions(*missions)
-    grs = Graphs(*graphs)
-    prm = Params(*params)
-    scr = Scratch(*scratch)
-    out = Outputs(*outputs)
-    edg = Edges(*edges)
-    for b in range(ep.X.shape[0]):
-        if active[b]:
-            _episode_slot(b, 0, ep, broadcast, dist, msn, grs, prm, scr, out, edg, SS)
-
-
-@njit(cache=True, _nrt=False, parallel=True)
-def slot_parallel_edges_ss(
-    episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs, edges
-):
-    """:func:`slot_parallel_edges` for the surface ship."""
-    ep = Episodes(*episodes)
-    dist = Perturbations(*perturbations)
-    msn = Missions(*missions)
-    grs = Graphs(*graphs)
-    prm = Params(*params)
-    scr = Scratch(*scratch)
-    out = Outputs(*outputs)
-    edg = Edges(*edges)
-    for b in prange(ep.X.shape[0]):
-        if active[b]:
-            _episode_slot(b, get_thread_id(), ep, broadcast, dist, msn, grs, prm, scr, out, edg, SS)
-
-
-@njit(cache=True, _nrt=False)
-def observe_edges_ss(episodes, times, missions, graphs, params, scratch, outputs, edges):
-    """:func:`observe_edges` for the surface ship."""
-    ep = Episodes(*episodes)
-    msn = Missions(*missions)
-    grs = Graphs(*graphs)
-    prm = Params(*params)
-    scr = Scratch(*scratch)
-    out = Outputs(*outputs)
-    edg = Edges(*edges)
-    Y = scr.Y[0]
-    for b in range(ep.X.shape[0]):
-        agents = _episode_agents(msn, b)
-        graph = episode_graph(grs, b)
-        _observe_episode(b, ep.X[b], edg.X[b], edg.rows, times[b], ep.q1s0, agents, graph, prm, Y, out, SS)
-
-
-_DI_KERNELS = {
-    slot_serial: slot_serial_di,
-    slot_parallel: slot_parallel_di,
-    observe: observe_di,
-    slot_serial_edges: slot_serial_edges_di,
-    slot_parallel_edges: slot_parallel_edges_di,
-    observe_edges: observe_edges_di,
-}
-
-
-_SS_KERNELS = {
-    slot_serial: slot_serial_ss,
-    slot_parallel: slot_parallel_ss,
-    observe: observe_ss,
-    slot_serial_edges: slot_serial_edges_ss,
-    slot_parallel_edges: slot_parallel_edges_ss,
-    observe_edges: observe_edges_ss,
-}
-_OWN_KERNELS = {DI: _DI_KERNELS, SS: _SS_KERNELS}
+slot_serial, slot_parallel, observe, slot_serial_edges, slot_parallel_edges, observe_edges = _entry_points(None, "")
+_DI_KERNELS = _entry_points(DI, "_di")
+_SS_KERNELS = _entry_points(SS, "_ss")
+slot_serial_di, slot_parallel_di, observe_di, slot_serial_edges_di, slot_parallel_edges_di, observe_edges_di = (
+    _DI_KERNELS
+)
+slot_serial_ss, slot_parallel_ss, observe_ss, slot_serial_edges_ss, slot_parallel_edges_ss, observe_edges_ss = (
+    _SS_KERNELS
+)
+_GENERIC = (slot_serial, slot_parallel, observe, slot_serial_edges, slot_parallel_edges, observe_edges)
+_OWN_KERNELS = {DI: dict(zip(_GENERIC, _DI_KERNELS, strict=True)), SS: dict(zip(_GENERIC, _SS_KERNELS, strict=True))}
 
 
 def for_model(kernel, model: int):
