@@ -442,9 +442,15 @@ def _entry_points(model: int | None, suffix: str) -> tuple:
     ):
         if model is not None:
             fn.__doc__ = f":func:`{name}` for model id {model} alone (Params.model must be it)."
-        fn.__name__ = fn.__qualname__ = name + suffix  # before njit: the cache's file names (above)
-        made.append(njit(cache=True, _nrt=False, parallel=parallel)(fn))
+        made.append(compiled_as(fn, name + suffix, parallel))
     return tuple(made)
+
+
+def compiled_as(fn, name: str, parallel: bool):
+    """``fn`` (a closure of an entry point's maker) compiled as the entry point ``name``: named so before njit reads
+    the name, for the on-disk cache's file names of its own (above)."""
+    fn.__name__ = fn.__qualname__ = name
+    return njit(cache=True, _nrt=False, parallel=parallel)(fn)
 
 
 slot_serial, slot_parallel, observe, slot_serial_edges, slot_parallel_edges, observe_edges = _entry_points(None, "")

@@ -728,98 +728,73 @@ def _chunk_slot(b0, L, w, ep, broadcast, dist, msn, graph, prm, scr, out, edges,
         ep.slots[b] += 1
 
 
-@njit(cache=True, _nrt=False)
-def slot_serial(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs):
-    """One slot of every episode, chunk after chunk, if the batch qualifies (module docstring); returns whether it
-    ran (False: nothing was touched, run kernels.slot_serial_di). Arguments as kernels.slot_serial, with this
-    module's SoAScratch."""
-    ep = Episodes(*episodes)
-    dist = Perturbations(*perturbations)
-    msn = Missions(*missions)
-    grs = Graphs(*graphs)
-    prm = Params(*params)
-    scr = SoAScratch(*scratch)
-    out = Outputs(*outputs)
-    if not qualifies(ep, active, out, grs, prm):
-        return False
-    graph = episode_graph(grs, 0)
-    B = ep.X.shape[0]
-    for c in range((B + LANES - 1) // LANES):
-        b0 = c * LANES
-        _chunk_slot(b0, min(LANES, B - b0), 0, ep, broadcast, dist, msn, graph, prm, scr, out, None, None)
-    return True
+# The entry points: the shared estimates' (slot_serial, slot_parallel) and the per-edge ones (D38, D60: with the
+# EdgeSoAScratch and the Edges last), two definitions each made serial (range, chunk after chunk) and threaded
+# (prange over the chunks) by _slots, each a dispatcher with its own name and cache files (kernels._entry_points
+# says why). The two name their arguments again, one statement each: a namedtuple passed into a prange body must
+# be built in the same function (kernels' entry points), so no helper can do it; nor can one definition with the
+# edges' two arguments optional (None when omitted): numba's parfor array analysis then fails on the
+# `None if edges is None else Edges(*edges)` of the threaded one (numba 0.68, "Dimension mismatch" on its phi).
+def _slots(loop, parallel: bool) -> tuple:
+    """The entry points (shared estimates, per-edge ones) looping over the chunks with ``loop`` (range; prange,
+    with ``parallel``)."""
+
+    def slot(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs):
+        """One slot of every episode, chunk after chunk (slot_serial) or the chunks spread over threads with
+        ``prange`` (slot_parallel), if the batch qualifies (module docstring); returns whether it ran (False:
+        nothing was touched, run kernels.slot_serial_di). Arguments as kernels.slot_serial, with this module's
+        SoAScratch."""
+        ep = Episodes(*episodes)
+        dist = Perturbations(*perturbations)
+        msn = Missions(*missions)
+        grs = Graphs(*graphs)
+        prm = Params(*params)
+        scr = SoAScratch(*scratch)
+        out = Outputs(*outputs)
+        if not qualifies(ep, active, out, grs, prm):
+            return False
+        graph = episode_graph(grs, 0)
+        B = ep.X.shape[0]
+        for c in loop((B + LANES - 1) // LANES):
+            b0 = c * LANES
+            w = get_thread_id() if parallel else 0  # the thread's scratch
+            _chunk_slot(b0, min(LANES, B - b0), w, ep, broadcast, dist, msn, graph, prm, scr, out, None, None)
+        return True
+
+    def slot_edges(
+        episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs, edge_scratch, edges
+    ):
+        """:func:`slot_serial` / :func:`slot_parallel` with one estimate per directed edge
+        (kernels.slot_serial_edges_di's slot, lanes innermost); ``edge_scratch`` an EdgeSoAScratch of the Edges'
+        width, ``edges`` the Edges, as plain tuples."""
+        ep = Episodes(*episodes)
+        dist = Perturbations(*perturbations)
+        msn = Missions(*missions)
+        grs = Graphs(*graphs)
+        prm = Params(*params)
+        scr = SoAScratch(*scratch)
+        out = Outputs(*outputs)
+        escr = EdgeSoAScratch(*edge_scratch)
+        edg = Edges(*edges)
+        if not qualifies(ep, active, out, grs, prm):
+            return False
+        graph = episode_graph(grs, 0)
+        B = ep.X.shape[0]
+        for c in loop((B + LANES - 1) // LANES):
+            b0 = c * LANES
+            w = get_thread_id() if parallel else 0
+            _chunk_slot(b0, min(LANES, B - b0), w, ep, broadcast, dist, msn, graph, prm, scr, out, edg, escr)
+        return True
+
+    return slot, slot_edges
 
 
-@njit(cache=True, _nrt=False, parallel=True)
-def slot_parallel(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs):
-    """As :func:`slot_serial`, the chunks spread over threads with ``prange``."""
-    ep = Episodes(*episodes)
-    dist = Perturbations(*perturbations)
-    msn = Missions(*missions)
-    grs = Graphs(*graphs)
-    prm = Params(*params)
-    scr = SoAScratch(*scratch)
-    out = Outputs(*outputs)
-    if not qualifies(ep, active, out, grs, prm):
-        return False
-    graph = episode_graph(grs, 0)
-    B = ep.X.shape[0]
-    for c in prange((B + LANES - 1) // LANES):
-        b0 = c * LANES
-        w = get_thread_id()
-        _chunk_slot(b0, min(LANES, B - b0), w, ep, broadcast, dist, msn, graph, prm, scr, out, None, None)
-    return True
-
-
-# The per-edge estimates' entry points (D38, D60): as the two above, with the EdgeSoAScratch and the Edges last.
-@njit(cache=True, _nrt=False)
-def slot_serial_edges(
-    episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs, edge_scratch, edges
-):
-    """:func:`slot_serial` with one estimate per directed edge (kernels.slot_serial_edges_di's slot, lanes
-    innermost); ``edge_scratch`` an EdgeSoAScratch of the Edges' width, ``edges`` the Edges, as plain tuples."""
-    ep = Episodes(*episodes)
-    dist = Perturbations(*perturbations)
-    msn = Missions(*missions)
-    grs = Graphs(*graphs)
-    prm = Params(*params)
-    scr = SoAScratch(*scratch)
-    out = Outputs(*outputs)
-    escr = EdgeSoAScratch(*edge_scratch)
-    edg = Edges(*edges)
-    if not qualifies(ep, active, out, grs, prm):
-        return False
-    graph = episode_graph(grs, 0)
-    B = ep.X.shape[0]
-    for c in range((B + LANES - 1) // LANES):
-        b0 = c * LANES
-        _chunk_slot(b0, min(LANES, B - b0), 0, ep, broadcast, dist, msn, graph, prm, scr, out, edg, escr)
-    return True
-
-
-@njit(cache=True, _nrt=False, parallel=True)
-def slot_parallel_edges(
-    episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs, edge_scratch, edges
-):
-    """As :func:`slot_serial_edges`, the chunks spread over threads with ``prange``."""
-    ep = Episodes(*episodes)
-    dist = Perturbations(*perturbations)
-    msn = Missions(*missions)
-    grs = Graphs(*graphs)
-    prm = Params(*params)
-    scr = SoAScratch(*scratch)
-    out = Outputs(*outputs)
-    escr = EdgeSoAScratch(*edge_scratch)
-    edg = Edges(*edges)
-    if not qualifies(ep, active, out, grs, prm):
-        return False
-    graph = episode_graph(grs, 0)
-    B = ep.X.shape[0]
-    for c in prange((B + LANES - 1) // LANES):
-        b0 = c * LANES
-        w = get_thread_id()
-        _chunk_slot(b0, min(LANES, B - b0), w, ep, broadcast, dist, msn, graph, prm, scr, out, edg, escr)
-    return True
+_SERIAL, _SERIAL_EDGES = _slots(range, False)
+_THREADED, _THREADED_EDGES = _slots(prange, True)
+slot_serial = kn.compiled_as(_SERIAL, "slot_serial", parallel=False)
+slot_parallel = kn.compiled_as(_THREADED, "slot_parallel", parallel=True)
+slot_serial_edges = kn.compiled_as(_SERIAL_EDGES, "slot_serial_edges", parallel=False)
+slot_parallel_edges = kn.compiled_as(_THREADED_EDGES, "slot_parallel_edges", parallel=True)
 
 
 #: From this many episodes on a DI batch tries the SoA slot: half a chunk, whose padding lanes cost about what the
