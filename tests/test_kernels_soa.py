@@ -13,33 +13,11 @@ import dataclasses
 
 import numpy as np
 import pytest
+from _kernel_compare import ARRAYS, CountedRuns, assert_same, bits, random_decisions, theorem1
 
 from etc_marl import BatchSimulator, preset
 from etc_marl.core import kernels_soa as soa
 from etc_marl.scenario.schema import Reference
-
-ARRAYS = (
-    "X", "theta_msg", "slots", "P", "eps0", "gbar", "sbar", "sides", "_ctc", "diverged", "messages",
-    "last_broadcast", "delivered", "_d_pos",
-)  # fmt: skip
-
-
-def _bits(a: np.ndarray) -> np.ndarray:
-    """The array's raw bits (−0.0 ≠ 0.0, NaN payloads compared), for an exact comparison."""
-    a = np.ascontiguousarray(a)
-    return a.view(np.int64) if a.dtype == np.float64 else a
-
-
-class _Counted:
-    """Wraps the SoA entry point: how many slots it ran (returned True)."""
-
-    def __init__(self, fn):
-        self.fn, self.ran = fn, 0
-
-    def __call__(self, *args):
-        ok = self.fn(*args)
-        self.ran += bool(ok)
-        return ok
 
 
 def _pair(scenario, B=None, *, parallel=False, bound=None, seed=7):
@@ -48,19 +26,11 @@ def _pair(scenario, B=None, *, parallel=False, bound=None, seed=7):
     fast = BatchSimulator(scenario, B, **kw)
     assert fast._soa is not None  # a DI batch of >= SOA_MIN_B episodes tries the SoA slot
     ref._soa = None  # the present kernel only
-    fast._soa = _Counted(fast._soa)
+    fast._soa = CountedRuns(fast._soa)
     ref.reset(seed=seed)  # reset runs slot 0 (every agent sends)
     fast.reset(seed=seed)
-    _assert_same(ref, fast, "reset")
+    assert_same(ref, fast, "reset")
     return ref, fast
-
-
-def _assert_same(ref, fast, where):
-    for name in ARRAYS:
-        a, b = getattr(ref, name), getattr(fast, name)
-        if not np.array_equal(_bits(a), _bits(b)):
-            bad = np.argwhere(_bits(a) != _bits(b))[:3].tolist()
-            raise AssertionError(f"{where}: {name} differs (first entries {bad})")
 
 
 def _run(ref, fast, decide, slots=None):
@@ -72,25 +42,9 @@ def _run(ref, fast, decide, slots=None):
         assert np.array_equal(bc, decide(fast, k))
         ref.step(bc)
         fast.step(bc)
-        _assert_same(ref, fast, f"slot {k}")
+        assert_same(ref, fast, f"slot {k}")
         k += 1
     return k
-
-
-def _theorem1(sim, k):
-    return sim.trigger()
-
-
-def _random(seed):
-    rng = np.random.default_rng(seed)
-    cache = {}
-
-    def decide(sim, k):  # the same draw for both simulators at slot k
-        if k not in cache:
-            cache[k] = rng.random((sim.B, sim.N)) < 0.3
-        return cache[k]
-
-    return decide
 
 
 def _di(name="di-formation", **changes):
@@ -99,16 +53,16 @@ def _di(name="di-formation", **changes):
 
 
 @pytest.mark.parametrize("estimator", ["accurate", "constant"])
-def test_formation_theorem1(estimator):
+def test_formationtheorem1(estimator):
     # one full chunk and a chunk of 6 (the padding lanes must never leak into the episodes)
     ref, fast = _pair(_di(estimator=estimator), soa.LANES + 6)
-    n = _run(ref, fast, _theorem1)
+    n = _run(ref, fast, theorem1)
     assert fast._soa.ran == n + 1 and n > 100
 
 
 def test_tracking_random_broadcasts():
     ref, fast = _pair(_di("di-tracking", estimator="accurate"), 40)
-    n = _run(ref, fast, _random(1))
+    n = _run(ref, fast, random_decisions(1))
     assert fast._soa.ran == n + 1 and ref.eps0.max() > 0.0
 
 
@@ -121,7 +75,7 @@ def test_position_mode_adaptation_projection():
         gains=dataclasses.replace(sc.gains, gamma=0.5, projection=True),
     )
     ref, fast = _pair(sc, 33)
-    n = _run(ref, fast, _theorem1, slots=120)
+    n = _run(ref, fast, theorem1, slots=120)
     assert fast._soa.ran == n + 1
     # adaptation moved θ̄ and the projection held it in A4's box
     th = ref.theta_bar
@@ -151,14 +105,14 @@ def test_per_episode_missions_manoeuvres_and_processes():
             )
         )
     ref, fast = _pair(missions)
-    n = _run(ref, fast, _theorem1, slots=150)
+    n = _run(ref, fast, theorem1, slots=150)
     assert fast._soa.ran == n + 1
 
 
 def test_unperturbed():
     sc = _di(estimator="accurate", perturbation=dataclasses.replace(preset("di-formation").perturbation, dmax=0.0))
     ref, fast = _pair(sc, soa.SOA_MIN_B)
-    n = _run(ref, fast, _random(2), slots=60)
+    n = _run(ref, fast, random_decisions(2), slots=60)
     assert fast._soa.ran == n + 1
 
 
@@ -181,7 +135,7 @@ def test_divergent_episodes():
         ran = fast._soa.ran
         ref.step(bc)
         fast.step(bc)
-        _assert_same(ref, fast, f"slot {k}")
+        assert_same(ref, fast, f"slot {k}")
         if diverged_at is None and ref.diverged.any():
             diverged_at = k
             assert fast._soa.ran == ran + 1  # the divergence happened in a SoA slot
@@ -192,7 +146,7 @@ def test_divergent_episodes():
 
 def test_threaded_chunks():
     ref, fast = _pair(_di("di-tracking", estimator="accurate"), 70, parallel=True)
-    n = _run(ref, fast, _theorem1, slots=80)
+    n = _run(ref, fast, theorem1, slots=80)
     assert fast._soa.ran == n + 1
 
 
@@ -220,7 +174,7 @@ def test_not_qualifying_batches_are_left_untouched():
     sim.graphs.put(np.array([9]), type(sim.graphs).from_K(K[None]))
     assert not attempt(np.ones(40, dtype=np.bool_))
     for name in ARRAYS:
-        assert np.array_equal(_bits(getattr(sim, name)), _bits(before[name])), name
+        assert np.array_equal(bits(getattr(sim, name)), bits(before[name])), name
 
 
 def test_small_batches_and_the_ship_do_not_try_it():

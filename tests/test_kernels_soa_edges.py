@@ -11,37 +11,10 @@ import dataclasses
 
 import numpy as np
 import pytest
+from _kernel_compare import ARRAYS, EDGE_ARRAYS, CountedRuns, assert_same, bits, random_decisions, theorem1
 
 from etc_marl import BatchSimulator, preset
 from etc_marl.core import kernels_soa as soa
-
-ARRAYS = (
-    "X", "theta_msg", "slots", "P", "eps0", "gbar", "sbar", "sides", "_ctc", "diverged", "messages",
-    "last_broadcast", "delivered", "_d_pos", "_XE", "_thm_e", "_version", "_ch_acked", "_ch_lost",
-)  # fmt: skip
-
-
-def _bits(a: np.ndarray) -> np.ndarray:
-    a = np.ascontiguousarray(a)
-    return a.view(np.int64) if a.dtype == np.float64 else a
-
-
-class _Counted:
-    def __init__(self, fn):
-        self.fn, self.ran = fn, 0
-
-    def __call__(self, *args):
-        ok = self.fn(*args)
-        self.ran += bool(ok)
-        return ok
-
-
-def _assert_same(ref, fast, where):
-    for name in ARRAYS:
-        a, b = getattr(ref, name), getattr(fast, name)
-        if not np.array_equal(_bits(a), _bits(b)):
-            bad = np.argwhere(_bits(a) != _bits(b))[:3].tolist()
-            raise AssertionError(f"{where}: {name} differs (first entries {bad})")
 
 
 def _pair(scenario, B=None, *, parallel=False, bound=None, seed=7, per_edge=None):
@@ -52,11 +25,11 @@ def _pair(scenario, B=None, *, parallel=False, bound=None, seed=7, per_edge=None
     fast = BatchSimulator(scenario, B, **kw)
     assert fast._soa_edges is not None
     ref._soa = ref._soa_edges = None  # the present kernels only
-    fast._soa_edges = _Counted(fast._soa_edges)
+    fast._soa_edges = CountedRuns(fast._soa_edges)
     ref.reset(seed=seed)
     fast.reset(seed=seed)
     assert ref.per_edge and fast.per_edge
-    _assert_same(ref, fast, "reset")
+    assert_same(ref, fast, "reset", EDGE_ARRAYS)
     return ref, fast
 
 
@@ -66,25 +39,9 @@ def _run(ref, fast, decide, slots):
         bc = decide(ref, k)
         ref.step(bc)
         fast.step(bc)
-        _assert_same(ref, fast, f"slot {k}")
+        assert_same(ref, fast, f"slot {k}", EDGE_ARRAYS)
         k += 1
     return k
-
-
-def _theorem1(sim, k):
-    return sim.trigger()
-
-
-def _random(seed):
-    rng = np.random.default_rng(seed)
-    cache = {}
-
-    def decide(sim, k):
-        if k not in cache:
-            cache[k] = rng.random((sim.B, sim.N)) < 0.3
-        return cache[k]
-
-    return decide
 
 
 CHANNELS = {
@@ -106,7 +63,7 @@ def _scenario(name, estimator, channel):
 def test_serial_against_the_present_per_edge_kernel(channel, estimator):
     # one full chunk and a chunk of 6: the padding lanes must never leak into the episodes or their edges
     ref, fast = _pair(_scenario("di-formation", estimator, CHANNELS[channel]), soa.LANES + 6, per_edge=True)
-    n = _run(ref, fast, _theorem1, 150)
+    n = _run(ref, fast, theorem1, 150)
     assert fast._soa_edges.ran == n + 1 and n == 150
     if channel != "perfect":  # the channel made some edges differ from their sender's self-estimate
         senders = ref.graphs.nbr_idx[:, : ref.graphs.nbr_ptr[0, -1]]
@@ -117,14 +74,14 @@ def test_serial_against_the_present_per_edge_kernel(channel, estimator):
 def test_tracking_random_broadcasts_delayed_threaded():
     sc = _scenario("di-tracking", "accurate", CHANNELS["delay"])
     ref, fast = _pair(sc, 40, parallel=True, per_edge=True)
-    n = _run(ref, fast, _random(1), 120)
+    n = _run(ref, fast, random_decisions(1), 120)
     assert fast._soa_edges.ran == n + 1 and ref.eps0.max() > 0.0
 
 
 def test_threaded_bernoulli_with_ack():
     sc = _scenario("di-formation", "accurate", {"kind": "bernoulli", "p_loss": 0.3, "ack": True})
     ref, fast = _pair(sc, 2 * soa.LANES + 5, parallel=True)
-    n = _run(ref, fast, _random(4), 100)
+    n = _run(ref, fast, random_decisions(4), 100)
     assert fast._soa_edges.ran == n + 1
     assert 0.0 < ref._ch_acked.mean() < 1.0
 
@@ -147,7 +104,7 @@ def test_divergent_episode_over_a_lossy_channel():
         ran = fast._soa_edges.ran
         ref.step(bc)
         fast.step(bc)
-        _assert_same(ref, fast, f"slot {k}")
+        assert_same(ref, fast, f"slot {k}", EDGE_ARRAYS)
         if diverged_at is None and ref.diverged.any():
             diverged_at = k
             assert fast._soa_edges.ran == ran + 1
@@ -161,13 +118,13 @@ def test_per_edge_soa_over_a_perfect_channel_is_the_shared_soa_slot():
     sc = _scenario("di-tracking", "accurate", None)
     shared = BatchSimulator(sc, 70, parallel=False)
     edges = BatchSimulator(sc, 70, parallel=False, per_edge=True)
-    edges._soa_edges = _Counted(edges._soa_edges)
+    edges._soa_edges = CountedRuns(edges._soa_edges)
     shared.reset(seed=3)
     edges.reset(seed=3)
     for _ in range(60):
         bc = shared.trigger()
         shared.step(bc)
         edges.step(bc)
-        for name in ARRAYS[:14]:
-            assert np.array_equal(_bits(getattr(shared, name)), _bits(getattr(edges, name))), name
+        for name in ARRAYS:
+            assert np.array_equal(bits(getattr(shared, name)), bits(getattr(edges, name))), name
     assert edges._soa_edges.ran == 61

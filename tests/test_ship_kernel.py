@@ -10,20 +10,10 @@ import dataclasses
 
 import numpy as np
 import pytest
+from _kernel_compare import assert_same, bits, random_decisions, theorem1
 
 from etc_marl import BatchSimulator, preset
 from etc_marl.core import kernels as kn
-
-ARRAYS = (
-    "X", "theta_msg", "slots", "P", "eps0", "gbar", "sbar", "sides", "_ctc", "diverged", "messages",
-    "last_broadcast", "delivered", "_d_pos",
-)  # fmt: skip
-
-
-def _bits(a: np.ndarray) -> np.ndarray:
-    """The array's raw bits (−0.0 ≠ 0.0, NaN payloads compared)."""
-    a = np.ascontiguousarray(a)
-    return a.view(np.int64) if a.dtype == np.float64 else a
 
 
 class _Counted:
@@ -45,15 +35,8 @@ def _pair(scenario, B=None, *, bound=None, seed=3):
     old._kernel = _Counted(kn.slot_serial)  # not a dispatcher: never bound, every slot counted
     old.reset(seed=seed)
     new.reset(seed=seed)
-    _assert_same(old, new, "reset")
+    assert_same(old, new, "reset")
     return old, new
-
-
-def _assert_same(old, new, where):
-    for name in ARRAYS:
-        a, b = _bits(getattr(old, name)), _bits(getattr(new, name))
-        if not np.array_equal(a, b):
-            raise AssertionError(f"{where}: {name} differs (first entries {np.argwhere(a != b)[:3].tolist()})")
 
 
 def _run(old, new, slots, decide):
@@ -63,30 +46,14 @@ def _run(old, new, slots, decide):
         bc = decide(old, k)
         old.step(bc)
         new.step(bc)
-        _assert_same(old, new, f"slot {k}")
+        assert_same(old, new, f"slot {k}")
     return k
-
-
-def _theorem1(sim, k):
-    return sim.trigger()
-
-
-def _random(seed):
-    rng = np.random.default_rng(seed)
-    cache = {}
-
-    def decide(sim, k):
-        if k not in cache:
-            cache[k] = rng.random((sim.B, sim.N)) < 0.3
-        return cache[k]
-
-    return decide
 
 
 @pytest.mark.parametrize("estimator", ["accurate", "constant"])
 def test_formation_both_estimators(estimator):
     old, new = _pair(preset("ss-formation").replace(estimator=estimator), 67)  # 67: not a multiple of 64
-    k = _run(old, new, 60, _theorem1)
+    k = _run(old, new, 60, theorem1)
     assert old._kernel.calls == k + 2  # reset's slot 0 and every step ran the old slot
     assert new.messages.sum() > new.B * new.N  # Theorem 1 made agents send after t = 0
 
@@ -94,7 +61,7 @@ def test_formation_both_estimators(estimator):
 def test_tracking_with_adaptation_projection_and_random_decisions():
     sc = preset("ss-tracking").replace(**{"gains.gamma": 0.5, "gains.projection": True, "estimator": "accurate"})
     old, new = _pair(sc, 5)
-    _run(old, new, 80, _random(1))
+    _run(old, new, 80, random_decisions(1))
     theta_bar = new.X[..., new._cols.theta_bar]
     assert np.ptp(theta_bar - theta_bar[:, :, :1]) > 0  # θ̄ adapted (γ > 0)
 
@@ -104,7 +71,7 @@ def test_body_frame_perturbations_and_mixed_missions():
     body = dataclasses.replace(base.perturbation, frame="body")
     missions = [dataclasses.replace(base, perturbation=dataclasses.replace(body, dmax=1.0 + b)) for b in range(3)]
     old, new = _pair(missions)
-    _run(old, new, 50, _theorem1)
+    _run(old, new, 50, theorem1)
 
 
 def test_diverging_episodes():
@@ -118,19 +85,19 @@ def test_diverging_episodes():
         for b in range(7)
     ]
     old, new = _pair(missions, bound=50.0, seed=11)
-    _run(old, new, 40, _theorem1)
+    _run(old, new, 40, theorem1)
     assert not new.diverged.any()  # the divergence comes later, in a slot of a running batch
-    _run(old, new, 110, _theorem1)
+    _run(old, new, 110, theorem1)
     assert 0 < new.diverged.sum() < new.B
 
 
 def test_observe_gives_the_old_slots_observation():
     # observe (the ship's own, D58) recomputes at the clock's time what the old slot computed at its slot's end
     old, new = _pair(preset("ss-formation").replace(estimator="accurate"), 2)
-    _run(old, new, 5, _random(4))
+    _run(old, new, 5, random_decisions(4))
     names = ("P", "eps0", "gbar", "sbar", "sides")
     for name in names:
         getattr(new, name)[:] = np.nan
     new.observe_now()
     for name in names:
-        assert np.array_equal(_bits(getattr(old, name)), _bits(getattr(new, name))), name
+        assert np.array_equal(bits(getattr(old, name)), bits(getattr(new, name))), name
