@@ -339,6 +339,36 @@ def soa_rows(min_s: float, repeats: int) -> list[dict]:
     return rows
 
 
+def _soa_line(r: dict) -> str:
+    """A row of soa_rows as printed."""
+    kind = "threaded" if r["parallel"] else "serial  "
+    return (
+        f"DI {r['estimator']:9s} B={r['B']:5d} {kind} agent-slots/s present "
+        f"{r['present_agent_slots_per_s']:>12,.0f}  SoA {r['soa_agent_slots_per_s']:>12,.0f}  "
+        f"({r['ratio']:.2f}×; CPU µs/agent-slot {r['present_cpu_us_per_agent_slot']:.3f} → "
+        f"{r['soa_cpu_us_per_agent_slot']:.3f}, {r['cpu_ratio']:.2f}×)"
+    )
+
+
+def _edge_line(r: dict) -> str:
+    """A row of edge_soa_rows as printed."""
+    kind = "threaded" if r["parallel"] else "serial  "
+    return (
+        f"DI {r['estimator']:9s} B={r['B']:5d} {kind} {r['label']:29s} agent-slots/s "
+        f"{r['agent_slots_per_s']:>12,.0f}  ({r['wall_ratio_vs_shared']:.2f}× shared wall, "
+        f"{r['cpu_ratio_vs_shared']:.2f}× CPU)  load {r['load']:.1f}"
+    )
+
+
+def _channel_line(r: dict) -> str:
+    """A row of channel_rows as printed."""
+    return (
+        f"{r['model']} {r['estimator']:9s} B={r['B']:5d}  {r['label']:24s} agent-slots/s "
+        f"{r['agent_slots_per_s']:>12,.0f}   CPU µs/agent-slot {r['cpu_us_per_agent_slot']:.3f} "
+        f"({r['cpu_ratio_vs_shared']:.2f}× shared)  load {r['load']:.1f}"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter runs")
@@ -379,39 +409,15 @@ def main() -> None:
                         f"agent-slots/s {r['agent_slots_per_s']:>12,.0f}{extra}",
                         flush=True,
                     )
-    if args.only in (None, "soa"):
-        srows = soa_rows(min_s, 1 if args.quick else 2)
-        for r in srows if not args.json else ():
-            kind = "threaded" if r["parallel"] else "serial  "
-            print(
-                f"DI {r['estimator']:9s} B={r['B']:5d} {kind} agent-slots/s present "
-                f"{r['present_agent_slots_per_s']:>12,.0f}  SoA {r['soa_agent_slots_per_s']:>12,.0f}  "
-                f"({r['ratio']:.2f}×; CPU µs/agent-slot {r['present_cpu_us_per_agent_slot']:.3f} → "
-                f"{r['soa_cpu_us_per_agent_slot']:.3f}, {r['cpu_ratio']:.2f}×)",
-                flush=True,
-            )
-        rows += srows
-    if args.only in (None, "edges"):
-        erows = edge_soa_rows(min_s, 1 if args.quick else 2)
-        for r in erows if not args.json else ():
-            kind = "threaded" if r["parallel"] else "serial  "
-            print(
-                f"DI {r['estimator']:9s} B={r['B']:5d} {kind} {r['label']:29s} agent-slots/s "
-                f"{r['agent_slots_per_s']:>12,.0f}  ({r['wall_ratio_vs_shared']:.2f}× shared wall, "
-                f"{r['cpu_ratio_vs_shared']:.2f}× CPU)  load {r['load']:.1f}",
-                flush=True,
-            )
-        rows += erows
-    if args.only in (None, "channel"):
-        chan = channel_rows(min_s, 1 if args.quick else 2)
-        for r in chan if not args.json else ():
-            print(
-                f"{r['model']} {r['estimator']:9s} B={r['B']:5d}  {r['label']:24s} agent-slots/s "
-                f"{r['agent_slots_per_s']:>12,.0f}   CPU µs/agent-slot {r['cpu_us_per_agent_slot']:.3f} "
-                f"({r['cpu_ratio_vs_shared']:.2f}× shared)  load {r['load']:.1f}",
-                flush=True,
-            )
-        rows += chan
+    for part, part_rows, line in (
+        ("soa", soa_rows, _soa_line),
+        ("edges", edge_soa_rows, _edge_line),
+        ("channel", channel_rows, _channel_line),
+    ):
+        got = part_rows(min_s, 1 if args.quick else 2) if args.only in (None, part) else []
+        for r in got if not args.json else ():
+            print(line(r), flush=True)
+        rows += got
     for name in args.families.split(",") if args.only in (None, "family") else ():
         if name not in FAMILY_PRESETS:
             ap.error(f"--families: got {name!r}, expected names from {list(FAMILY_PRESETS)}")
