@@ -98,6 +98,9 @@ SHARED_FIELDS = ("model", "N", "dt", "substeps", "estimator", "gains", "trigger"
 SHARED_PERTURBATION = ("frame",)
 _UNKNOWN = object()  # BatchSimulator._uniform before the episodes' scenarios were compared
 _BOOL = np.dtype(np.bool_)
+_SIGNS = np.array([-1.0, 1.0])  # the values of Ξ's entries (_draw_theta_bar0)
+_HADAMARD = np.array(surface_ship.HADAMARD_ENTRY)  # the ship's 16 parameters' entries of Ξ^M, Ξ^C, Ξ^D
+_SIGNS.flags.writeable = _HADAMARD.flags.writeable = False
 
 
 @dataclass
@@ -278,6 +281,7 @@ class BatchSimulator:
         self._soa_scratch = tuple(soa.empty_scratch(N)) if self._soa is not None else ()
         self._soa_edges = soa.slot_kernel(model_id, B, self.parallel, per_edge=True)  # per-edge estimates (D60)
         self._soa_escratch: tuple = ()  # sized to the Edges' width on first use (_soa_slot)
+        self._soa_kept: tuple | None = None  # the SoA slot's arguments after the perturbations (_soa_tail)
         self.dt = sc.dt
         # each agent's D_max [B, N]: the episode's level (the scenario's unless reset(dmax=...) gives another, e.g.
         # domain randomisation) times its scenario's per-agent factors perturbation.levels [B, N]; each episode's
@@ -314,6 +318,10 @@ class BatchSimulator:
         # slots every episode can still take before one of them may need a refill of its perturbations (_advance)
         self._refill_in = 0
         self._running = np.zeros(B, dtype=np.bool_)  # scratch of `done` (the episodes still running)
+        # B = 1 (issue 16: a slot's Python is most of its time): `step` and `done` read the one clock as a Python
+        # int and pass this constant [True] as the active mask (no kernel or router writes it); False for B > 1
+        self._single = B == 1
+        self._one_active = np.ones(1, dtype=np.bool_)
         self._shape = (B, N)
         # the compiled slot function of the kernel's arguments, found once (_bind): (kernel, perturbations, entry,
         # the arguments after the first three)
@@ -671,6 +679,8 @@ class BatchSimulator:
     @property
     def done(self) -> bool:
         """Every episode has reached its T."""
+        if self._single:
+            return self.slots.item(0) >= self._num_slots.item(0)
         return not np.count_nonzero(np.less(self.slots, self._num_slots, out=self._running))
 
     def estimation_errors(self) -> tuple[np.ndarray, np.ndarray]:
@@ -725,8 +735,10 @@ class BatchSimulator:
         if scenarios is not None:
             new, listed = self._missions_arg(scenarios, idx, episodes)
             self._install(idx, new, "scenarios", listed)
-        q0 = self._q0[idx] if initial_positions is None else np.asarray(initial_positions, float)
-        qd0 = self._qd0[idx] if initial_velocities is None else np.asarray(initial_velocities, float)
+        # every episode (the default): basic slices, cheaper than the fancy index of each array (≈ 1 µs apiece)
+        rows = slice(None) if episodes is None else idx
+        q0 = self._q0[rows] if initial_positions is None else np.asarray(initial_positions, float)
+        qd0 = self._qd0[rows] if initial_velocities is None else np.asarray(initial_velocities, float)
         for name, arr in (("initial_positions", q0), ("initial_velocities", qd0)):
             if arr.shape not in ((N, n), (k, N, n)) or not np.all(np.isfinite(arr)):
                 raise ValueError(f"{name}: got shape {arr.shape}, expected finite [{N}, {n}] or [{k}, {N}, {n}]")
@@ -735,48 +747,49 @@ class BatchSimulator:
             if not np.all(np.isfinite(dm)) or np.any(dm < 0):
                 raise ValueError(f"dmax: got {dmax!r}, expected finite values >= 0")
         else:
-            dm = self._scenario_dmax[idx]
-        self.dmax[idx] = dm[:, None] * self._levels[idx]
+            dm = self._scenario_dmax[rows]
+        self.dmax[rows] = dm[:, None] * self._levels[rows]
         for b, s in zip(idx.tolist(), seeds, strict=True):
             self.seeds[b] = s
             self._rngs[b] = np.random.default_rng(s)
             self._d_keys[b] = disturbances.episode_key(s)
         X = self.X
         cols = self._cols
-        X[idx] = 0.0
-        X[idx, :, cols.q] = q0
-        X[idx, :, cols.qd] = qd0
-        X[idx, :, cols.theta_bar] = self._draw_theta_bar0(idx)
+        X[rows] = 0.0
+        X[rows, :, cols.q] = q0
+        X[rows, :, cols.qd] = qd0
+        X[rows, :, cols.theta_bar] = self._draw_theta_bar0(idx)
         # D7: q₁*(0) = q₁(0) in velocity mode
-        self.q1s0[idx] = X[idx, 0, cols.q]
-        self.diverged[idx] = False
-        self.messages[idx] = 0
-        self.last_broadcast[idx] = 0
-        self.slots[idx] = 0
-        self._d_pos[idx] = _CHUNK
-        self._d_start[idx] = 0
+        self.q1s0[rows] = X[rows, 0, cols.q]
+        self.diverged[rows] = False
+        self.messages[rows] = 0
+        self.last_broadcast[rows] = 0
+        self.slots[rows] = 0
+        self._d_pos[rows] = _CHUNK
+        self._d_start[rows] = 0
         self._refill_in = 0  # the reset episodes refill at their first slot
         if self._per_edge:  # empty queues (slot 0 delivers every message and fills the per-edge estimates)
-            self._ch_bad[idx] = False
-            self._ch_pending[idx] = ch.NONE
-            self._ch_last_arrival[idx] = ch.NONE
-            self._ch_latest[idx] = ch.NONE
-            self._ch_holds_latest[idx] = False
-            self._ch_lost[idx] = False
-            self._ch_acked[idx] = 1.0
-        self._started[idx] = True
-        self._all_started = bool(self._started.all())
+            self._ch_bad[rows] = False
+            self._ch_pending[rows] = ch.NONE
+            self._ch_last_arrival[rows] = ch.NONE
+            self._ch_latest[rows] = ch.NONE
+            self._ch_holds_latest[rows] = False
+            self._ch_lost[rows] = False
+            self._ch_acked[rows] = 1.0
+        self._started[rows] = True
+        self._all_started = episodes is None or bool(self._started.all())
         self._perturbed = bool(self.dmax.any())
         bc = np.zeros((self.B, N), dtype=np.bool_)
-        bc[idx] = True
+        bc[rows] = True
         active = np.zeros(self.B, dtype=np.bool_)
-        active[idx] = True
+        active[rows] = True
         return self._advance(bc, active)
 
     def _draw_theta_bar0(self, idx: np.ndarray) -> np.ndarray:
         """θ̄_i(0) = θ_nominal ⊙ (1 + level·Ξ_i), Ξ iid ±1 from each episode's generator [len(idx), N, p],
         level its scenario's mismatch (no draw at level 0)."""
-        theta = np.broadcast_to(self.theta_nominal, (idx.size, self.N, self.p)).copy()
+        theta = np.empty((idx.size, self.N, self.p))
+        theta[...] = self.theta_nominal
         for b, e in enumerate(idx.tolist()):
             level = self._mismatch[e]
             if level == 0.0:
@@ -784,11 +797,10 @@ class BatchSimulator:
             rng = self._rngs[e]
             if self._system.model == "SS":
                 # the paper's Ξ^M, Ξ^C, Ξ^D: three 3×3 matrices per agent, mapped onto the 16 parameters
-                xi = rng.choice(np.array([-1.0, 1.0]), size=(self.N, 3, 3, 3))
-                entry = np.array(surface_ship.HADAMARD_ENTRY)
-                signs = xi[:, entry[:, 0], entry[:, 1], entry[:, 2]]
+                xi = rng.choice(_SIGNS, size=(self.N, 3, 3, 3))
+                signs = xi[:, _HADAMARD[:, 0], _HADAMARD[:, 1], _HADAMARD[:, 2]]
             else:
-                signs = rng.choice(np.array([-1.0, 1.0]), size=(self.N, self.p))
+                signs = rng.choice(_SIGNS, size=(self.N, self.p))
             theta[b] *= 1.0 + level * signs
         return theta
 
@@ -799,22 +811,26 @@ class BatchSimulator:
         chunk size changes no value."""
         pos = self._d_pos
         refill = np.flatnonzero(active & (pos >= _CHUNK))
-        state = self._d_state[refill]
-        out = np.empty((refill.size, _CHUNK, self.N, self.n))
+        # all of them (B = 1, a batch in lockstep): filled in place through views, without gathering rows
+        full = refill.size == self.B
+        rows = slice(None) if full else refill
+        state = self._d_state[rows]
+        out = self._d if full else np.empty((refill.size, _CHUNK, self.N, self.n))
         disturbances.fill(
-            self._process[refill],
-            self._d_keys[refill],
-            self._d_start[refill],
-            self.dmax[refill],
+            self._process[rows],
+            self._d_keys[rows],
+            self._d_start[rows],
+            self.dmax[rows],
             float(self.dt),
-            self._process_params[refill],
+            self._process_params[rows],
             state,
             out,
         )
-        self._d[refill] = out
-        self._d_state[refill] = state
-        self._d_start[refill] += _CHUNK
-        pos[refill] = 0
+        if not full:
+            self._d[refill] = out
+            self._d_state[refill] = state
+        self._d_start[rows] += _CHUNK
+        pos[rows] = 0
 
     @property
     def last_perturbation(self) -> np.ndarray:
@@ -833,6 +849,10 @@ class BatchSimulator:
         if not self._all_started:
             raise RuntimeError("call reset() before step()")
         # the checks are the few cheapest numpy calls: at B = 1 this method's Python is half of a slot
+        if active is None and self._single:  # one clock, read as an int: np.less and count_nonzero cost ≈ 1 µs
+            if self.slots.item(0) >= self._num_slots.item(0):
+                raise RuntimeError("the episodes to step are over (each reached its T): reset() them")
+            return self._advance(self._checked(broadcast), self._one_active)
         running = np.less(self.slots, self._num_slots)
         if active is not None:
             act = np.asarray(active)
@@ -843,6 +863,10 @@ class BatchSimulator:
             running &= act
         if not np.count_nonzero(running):
             raise RuntimeError("the episodes to step are over (each reached its T): reset() them")
+        return self._advance(self._checked(broadcast), running)
+
+    def _checked(self, broadcast: np.ndarray) -> np.ndarray:
+        """``step``'s decisions [B, N] as booleans (the caller's array itself when it is one), or a ValueError."""
         bc = broadcast if type(broadcast) is np.ndarray else np.asarray(broadcast)
         if bc.shape != self._shape:
             raise ValueError(f"broadcast: got shape {bc.shape}, expected [{self.B}, {self.N}] booleans")
@@ -850,7 +874,7 @@ class BatchSimulator:
             if not np.all((bc == 0) | (bc == 1)):
                 raise ValueError(f"broadcast: got values {np.unique(bc)[:5]}, expected 0/1 or booleans")
             bc = bc.astype(np.bool_)
-        return self._advance(bc, running)
+        return bc
 
     def _advance(self, bc: np.ndarray, active: np.ndarray) -> StepResult:
         if self._perturbed:
@@ -871,9 +895,13 @@ class BatchSimulator:
                 bound[2](self._k_episodes, bc, active, *bound[3])
             else:
                 self._bind(bc, active, perturbations)
-        slots = self.slots
-        # t from the clock of the latest episode; messages [B] sent per episode (a fresh array: the caller's)
-        last = slots[0] if self.B == 1 else np.maximum.reduce(slots)
+        # t from the clock of the latest episode, as a Python int (a numpy integer times a float costs ≈ 1.5 µs);
+        # messages [B] sent per episode, a fresh array (the caller's): at B = 1 one count (np.add.reduce's cast of
+        # the booleans costs ≈ 1.5 µs), the same int64 values
+        if self._single:
+            sent = np.array((np.count_nonzero(self.delivered),), dtype=np.int64)
+            return StepResult(float(self.slots.item(0) * self.dt), self.P, self.eps0, sent, self.diverged)
+        last = np.maximum.reduce(self.slots).item()
         return StepResult(float(last * self.dt), self.P, self.eps0, np.add.reduce(self.delivered, 1), self.diverged)
 
     def _soa_slot(self, bc: np.ndarray, active: np.ndarray, perturbations: tuple) -> bool:
@@ -885,32 +913,27 @@ class BatchSimulator:
                 return False
             if not self._soa_escratch or self._soa_escratch[2].shape[1] < self._XE.shape[1]:
                 self._soa_escratch = tuple(soa.empty_edge_scratch(self._XE.shape[1]))
+            tail = self._soa_tail()
             return self._soa_edges(
-                self._k_episodes,
-                bc,
-                active,
-                perturbations,
+                self._k_episodes, bc, active, perturbations, *tail, self._soa_escratch, self._k_edges
+            )
+        if self._soa is None:
+            return False
+        return self._soa(self._k_episodes, bc, active, perturbations, *self._soa_tail())
+
+    def _soa_tail(self) -> tuple:
+        """The SoA slot's arguments after the perturbations, one tuple built once and again only when the graphs'
+        tuple is rebuilt (a wider graph: _install, copy_episodes); the others are never rebound."""
+        tail = self._soa_kept
+        if tail is None or tail[1] is not self._k_graphs:
+            tail = self._soa_kept = (
                 self._k_missions,
                 self._k_graphs,
                 self._k_params,
                 self._soa_scratch,
                 self._k_outputs,
-                self._soa_escratch,
-                self._k_edges,
             )
-        if self._soa is None:
-            return False
-        return self._soa(
-            self._k_episodes,
-            bc,
-            active,
-            perturbations,
-            self._k_missions,
-            self._k_graphs,
-            self._k_params,
-            self._soa_scratch,
-            self._k_outputs,
-        )
+        return tail
 
     def _bind(self, bc: np.ndarray, active: np.ndarray, perturbations: tuple) -> None:
         """Run the slot through numba's dispatcher (which compiles on first use) and keep the compiled function
