@@ -852,7 +852,10 @@ class BatchSimulator:
         if active is None and self._single:  # one clock, read as an int: np.less and count_nonzero cost ≈ 1 µs
             if self.slots.item(0) >= self._num_slots.item(0):
                 raise RuntimeError("the episodes to step are over (each reached its T): reset() them")
-            return self._advance(self._checked(broadcast), self._one_active)
+            bc = broadcast  # the usual decisions (trigger()'s, a policy's) need no conversion: checked inline
+            if type(bc) is not np.ndarray or bc.dtype is not _BOOL or bc.shape != self._shape:
+                bc = self._checked(bc)
+            return self._advance(bc, self._one_active)
         running = np.less(self.slots, self._num_slots)
         if active is not None:
             act = np.asarray(active)
@@ -899,7 +902,7 @@ class BatchSimulator:
         # messages [B] sent per episode, a fresh array (the caller's): at B = 1 one count (np.add.reduce's cast of
         # the booleans costs ≈ 1.5 µs), the same int64 values
         if self._single:
-            sent = np.array((np.count_nonzero(self.delivered),), dtype=np.int64)
+            sent = np.array((np.count_nonzero(self.delivered),))  # numpy's default integer, as np.add.reduce's
             return StepResult(float(self.slots.item(0) * self.dt), self.P, self.eps0, sent, self.diverged)
         last = np.maximum.reduce(self.slots).item()
         return StepResult(float(last * self.dt), self.P, self.eps0, np.add.reduce(self.delivered, 1), self.diverged)
