@@ -76,3 +76,24 @@ def test_a_mismatched_member_is_refused(tmp_path):
     with pytest.raises(ValueError, match="members: got none"):
         ensemble_layers([])
     assert not (tmp_path / "ens.npz").exists()
+
+
+def test_evolution_from_an_ensemble_with_keep_zeros_keeps_its_members_apart(tmp_path):
+    from etc_marl.learning.evolution import EvolutionConfig, evolve
+
+    files = [_member(tmp_path, f"m{k}", k, hidden=(3, 3)) for k in range(2)]
+    start = export_ensemble(files, tmp_path / "ens.npz")
+    cfg = EvolutionConfig(
+        generations=2, population=2, draws=2, pool=2, validate_every=1, validation_draws=1, sigma=0.5, lr=0.5
+    )
+    runs = {}
+    for keep in (True, False):
+        cfg_k = EvolutionConfig(**{**cfg.__dict__, "init": str(start.path), "keep_zeros": keep})
+        runs[keep] = evolve(small_family(T=0.3), tmp_path / f"es_{keep}", cfg_k, log=None)
+    W1, W1_0 = runs[True].layers[1][0], start.layers[1][0]
+    off = np.ones_like(W1, dtype=bool)
+    off[:3, :3] = off[3:, 3:] = False  # member k's block
+    assert np.all(W1[off] == 0.0) and np.all(W1_0[off] == 0.0)
+    # the search moved the blocks, and without keep_zeros it moves the zeros too
+    assert not np.array_equal(W1[~off], W1_0[~off]) or not np.array_equal(runs[True].layers[0][0], start.layers[0][0])
+    assert np.any(runs[False].layers[1][0][off] != 0.0)

@@ -93,6 +93,7 @@ class EvolutionConfig:
     init_eta: float = 1.25  # "eta" without init: start from the constant η (the analytic trigger at that η)
     average: int = 0  # validate (and keep) the mean of the last `average` generations' parameters; 0: the last's
     history: bool = False  # the policy reads layout 3: layout 1 + agent i's history fields (D64)
+    keep_zeros: bool = False  # perturb only the parameters that are nonzero at the start (an ensemble's blocks, D73)
 
     def __post_init__(self) -> None:
         k = self.init_period
@@ -466,6 +467,7 @@ def evolve(
     # layout 2 over a channel with acknowledgements (D40), layout 3 with the history fields (D64)
     dim = obs_dim(fam.draw(VALIDATION_SEED).channel.ack, cfg.history)
     sizes, w = initial_weights(cfg, dim)
+    keep = (w != 0.0) if cfg.keep_zeros else None  # from the start's parameters, before any resumed state
     state_file = out / "state.npz"
     run_eta = cfg.eta_max if eta else None
     m = np.zeros_like(w)
@@ -533,6 +535,8 @@ def evolve(
             seeds = list(range(first, first + cfg.draws))
             scs = fam.draws(seeds)
         eps = gen_rng.standard_normal((cfg.population, w.size))
+        if keep is not None:  # an ensemble's off-block zeros stay zero: its members stay apart (D73)
+            eps = eps * keep
         cands = np.concatenate([w[None], w + cfg.sigma * eps, w - cfg.sigma * eps])
         res = evaluate_population(cands, sizes, scs, seeds, run_eta)
         steps += res["agent_steps"]

@@ -98,6 +98,9 @@ class FamilyTrainConfig:
     history: bool = False
     """the policy also observes agent i's history (layout 3, D64): the slots since it last heard a neighbour
     (least and mean over its neighbours) and its degree; default: layout 1, as before"""
+    keep_zeros: bool = False
+    """the evolution strategy perturbs only the parameters that are nonzero in the start (--init): an ensemble's
+    members (etc_marl.learning.ensemble, D72) stay apart, its off-block zeros zero (D73); default: every one"""
     sigma: float = 0.05
     """the evolution strategy's perturbation (parameter units)"""
     lr: float = 0.03
@@ -136,6 +139,7 @@ class FamilyTrainConfig:
             init_eta=self.init_eta,
             average=self.average,
             history=self.history,
+            keep_zeros=self.keep_zeros,
         )
 
     def refine(self, init: str) -> EvolutionConfig:
