@@ -12,6 +12,9 @@ etc_marl.learning.family_recipe; docs/DECISIONS.md D42, D43):
 * ``ss-formation-family`` and ``ss-gusts``: the evolution strategy started from the DI family's DAgger
   student (``--init``): the teacher on the ship costs 3× the DI's, and the observation is normalised, so
   the DI student is a usable start.
+* ``ss-formation-family`` is an ensemble of three such runs (``--seed 0``, ``1``, ``2``, each in ``OUT/seed-S/``):
+  one wider MLP whose logits are the mean of theirs (``OUT/ensemble.npz``, ``python -m etc_marl.learning.ensemble``,
+  D72), then 30 generations of the evolution strategy on its members' blocks (``--keep-zeros``, D73; ``OUT/es/``).
 
 The exact command, seed, agent-steps and wall time are in each policy's sidecar (NAME.json). With --ship the
 results are copied into etc_marl/baselines/shipped/, where ``etc-marl compare --scenario FAMILY`` finds them.
@@ -23,16 +26,20 @@ import shutil
 from pathlib import Path
 
 from etc_marl.cli import main as cli
+from etc_marl.learning.ensemble import export_ensemble
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "etc_marl" / "baselines" / "shipped"
 
-# name → (family, extra flags); the DI run comes first: the others start from its DAgger student
+# name → (family, extra flags, training seeds: one run, or an ensemble of one run per seed); the DI run comes
+# first: the others start from its DAgger student
 RUNS = {
-    "di-formation-family-local": ("di-formation-family", []),
-    "ss-formation-family-local": ("ss-formation-family", ["--init", "{di}/dagger/policy.npz"]),
-    "ss-gusts-local": ("ss-gusts", ["--init", "{di}/dagger/policy.npz"]),
+    "di-formation-family-local": ("di-formation-family", [], [0]),
+    "ss-formation-family-local": ("ss-formation-family", ["--init", "{di}/dagger/policy.npz"], [0, 1, 2]),
+    "ss-gusts-local": ("ss-gusts", ["--init", "{di}/dagger/policy.npz"], [0]),
 }
+# an ensemble's own search (D73): flags of the run from OUT/ensemble.npz into OUT/es/
+ENSEMBLE_SEARCH = {"ss-formation-family-local": ["--keep-zeros", "--seed", "1", "--generations", "30"]}
 
 
 def main() -> None:
@@ -44,10 +51,20 @@ def main() -> None:
     out = Path(args.out)
     di = out / "di-formation-family-local"
     for name in args.only or list(RUNS):
-        fam, extra = RUNS[name]
+        fam, extra, seeds = RUNS[name]
         run = out / name
         flags = [x.format(di=di) for x in extra]
-        cli(["train-family", "--scenario", fam, "--out", str(run), *flags])
+        if len(seeds) == 1:
+            cli(["train-family", "--scenario", fam, "--out", str(run), *flags])
+        else:  # an ensemble (D72): one run per seed, their mean logit as one policy
+            runs = [run / f"seed-{s}" for s in seeds]
+            for s, r in zip(seeds, runs, strict=True):
+                cli(["train-family", "--scenario", fam, "--out", str(r), "--seed", str(s), *flags])
+            ens = export_ensemble([r / "policy.npz" for r in runs], run / "ensemble.npz").path
+            search = ["--out", str(run / "es"), "--init", str(ens), *ENSEMBLE_SEARCH[name]]
+            cli(["train-family", "--scenario", fam, *search])
+            for suffix in (".npz", ".json"):
+                shutil.copyfile(run / "es" / f"policy{suffix}", run / f"policy{suffix}")
         if args.ship:
             for suffix in (".npz", ".json"):
                 shutil.copyfile(run / f"policy{suffix}", SHIPPED / f"{name}{suffix}")
