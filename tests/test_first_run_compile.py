@@ -123,6 +123,24 @@ def test_no_helper_when_disabled_cached_or_unable_to_start(monkeypatch):
         assert not started  # could not start: the caller compiles as before
 
 
+def test_the_helper_imports_this_package_not_a_source_tree_in_the_working_directory(tmp_path, monkeypatch):
+    """The README's first command runs in a clone: `python -m` would put the clone's own ``etc_marl/`` first on the
+    helper's path, and it would compile into a cache the installed package never reads (measured: no gain)."""
+    decoy = tmp_path / "etc_marl"
+    decoy.mkdir()
+    (decoy / "__init__.py").write_text("raise SystemExit('the decoy was imported')\n")
+    monkeypatch.chdir(tmp_path)
+    argv = warmup.helper_command()
+    assert argv[-2:] == ["-m", "etc_marl.core.warmup"]
+    probe = [*argv[:-2], "-c", "import etc_marl; print(etc_marl.__file__)"]
+    out = subprocess.run(probe, env=warmup.helper_env(), capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert Path(out.stdout.strip()).resolve() == Path(etc_marl.__file__).resolve()
+    # and the plain `python -m` form would have imported the decoy (so this test can fail)
+    plain = subprocess.run([sys.executable, "-c", "import etc_marl"], capture_output=True, text=True)
+    assert plain.returncode != 0 and "decoy" in plain.stderr
+
+
 def test_compile_helper_ends_a_helper_still_running_on_leaving(monkeypatch):
     sc = preset("di-formation")
     monkeypatch.setattr(warmup, "wanted", lambda sc: True)

@@ -30,6 +30,7 @@ import subprocess
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 
 from etc_marl.scenario import Scenario
 
@@ -62,6 +63,24 @@ def wanted(scenario: Scenario) -> bool:
     return not all(cached(d) for d in observation_dispatchers())
 
 
+def helper_command() -> list[str]:
+    """The helper's command line. ``-P``: the working directory is not put first on the helper's ``sys.path``, so
+    that run from a clone of the repository (the README's first command) the helper imports the installed package
+    whose cache the main process reads, not the clone's source tree beside it (whose cache nobody reads)."""
+    return [sys.executable, "-P", "-m", "etc_marl.core.warmup"]
+
+
+def helper_env() -> dict[str, str]:
+    """The helper's environment: this process's, with the folder this process imported ``etc_marl`` from first on
+    ``PYTHONPATH`` (the same package, so the same cache files, whatever else the helper's path holds)."""
+    import etc_marl
+
+    root = str(Path(etc_marl.__file__).resolve().parents[1])
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH", "")) if p)
+    return env
+
+
 @contextmanager
 def compile_helper(scenario: Scenario, normalization: str = "symlog", history: bool = False) -> Iterator[bool]:
     """Within the block, a helper process compiles ``scenario``'s observation entry points (module docstring);
@@ -71,7 +90,8 @@ def compile_helper(scenario: Scenario, normalization: str = "symlog", history: b
         job = {"scenario": scenario.to_dict(), "normalization": normalization, "history": bool(history)}
         try:
             proc = subprocess.Popen(
-                [sys.executable, "-m", "etc_marl.core.warmup"],
+                helper_command(),
+                env=helper_env(),
                 stdin=subprocess.PIPE,
                 stdout=subprocess.DEVNULL,
                 stderr=subprocess.DEVNULL,
