@@ -15,7 +15,6 @@ from etc_marl.core.observation import HISTORY_FIELDS, OBS_DIM, OBS_DIM_HISTORY, 
 from etc_marl.envs import formation_v0
 from etc_marl.envs.core import FormationBatch
 from etc_marl.envs.gym_env import FormationGymEnv
-from etc_marl.envs.sb3 import SharedPolicyVecEnv
 from etc_marl.envs.spaces import clip_observations
 
 LOSSY = {"kind": "bernoulli", "p_loss": 0.3}
@@ -65,6 +64,13 @@ def test_every_form_declares_the_wider_space_and_passes_its_checker():
     obs, _ = vec.reset(seed=1)
     assert obs.shape == (2, sc.N * OBS_DIM_HISTORY)
     vec.close()
+
+
+def test_the_sb3_vecenv_takes_history_too():
+    pytest.importorskip("stable_baselines3")  # the rl extra: README's test command runs without it
+    from etc_marl.envs.sb3 import SharedPolicyVecEnv
+
+    sc = preset("di-formation").replace(T=0.2)
     shared = SharedPolicyVecEnv(sc, num_envs=2, history=True)
     assert shared.observation_space.shape == (OBS_DIM_HISTORY,)
     assert shared.reset().shape == (2 * sc.N, OBS_DIM_HISTORY)
