@@ -4,6 +4,8 @@ alone."""
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 from test_family_compare import _scalars, small_family_spec
@@ -106,10 +108,83 @@ def test_grouped_backend_gives_run_locals_columns():
         runner(tasks(), lambda t, cols: got.__setitem__(t.key, cols))
         return got
 
-    grouped, local = collect(run_grouped), collect(run_local)
-    assert sorted(grouped) == sorted(local)
-    for k in local:
-        a, b = grouped[k], local[k]
-        assert a.keys() == b.keys()
-        for c in a:
-            np.testing.assert_array_equal(np.asarray(a[c], dtype=object), np.asarray(b[c], dtype=object), err_msg=c)
+    local = collect(run_local)
+    # one thread; two threads (D73) with the default groups and with groups of two (five units at once)
+    for runner in (
+        functools.partial(run_grouped, workers=1),
+        functools.partial(run_grouped, workers=2),
+        functools.partial(run_grouped, workers=2, group=2),
+    ):
+        grouped = collect(runner)
+        assert sorted(grouped) == sorted(local)
+        for k in local:
+            a, b = grouped[k], local[k]
+            assert a.keys() == b.keys()
+            for c in a:
+                np.testing.assert_array_equal(
+                    np.asarray(a[c], dtype=object), np.asarray(b[c], dtype=object), err_msg=f"{runner}: {c}"
+                )
+
+
+class _Counts(BasePolicy):
+    """Never broadcasts; counts its calls (slots asked) in ``calls``, shared by every copy."""
+
+    name = "counts"
+    calls = [0]
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        _Counts.calls[0] += 1
+        return np.zeros(obs.shape[:-1], dtype=bool)
+
+
+def test_grouped_backend_on_threads_stops_the_other_units_on_an_error():
+    from etc_marl.analysis.batches import BatchTask
+    from etc_marl.analysis.family_compare import Cancelled
+
+    scs, seeds = _draws(3)
+    slots = max(sc.num_slots for sc in scs)
+    # a failing unit alone (a policy of its own mode: a unit of its own) beside a group of 1 000 000 slots' worth of
+    # points that would run for minutes: the error comes out, and the others stop within a few slots of it
+    failing = BatchTask("bad", "f", "f", {}, "bad", _EtaFails(3), 0, scs, seeds, job=draws_columns)
+    _Counts.calls[0] = 0
+    long = [
+        BatchTask(f"c{i}", "f", "f", {}, f"c{i}", _Counts(), 0, scs * 40, list(seeds) * 40, job=draws_columns)
+        for i in range(2)
+    ]
+    got = []
+    with pytest.raises(RuntimeError, match="on purpose"):
+        run_grouped([failing, *long], lambda t, cols: got.append(t.key), workers=2)
+    assert got == []
+    assert _Counts.calls[0] < slots  # the long unit stopped at a slot soon after the error (D73)
+    with pytest.raises(ValueError, match="workers: got 0, expected a positive number of threads"):
+        run_grouped([failing], lambda t, cols: None, workers=0)
+    assert issubclass(Cancelled, Exception)
+
+
+class _EtaFails(_EtaScale):
+    """An η-mode policy that raises at its ``at``-th call."""
+
+    def __init__(self, at: int):
+        super().__init__(1.0)
+        self.at, self.calls = at, 0
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        self.calls += 1
+        if self.calls == self.at:
+            raise RuntimeError("policy failed on purpose")
+        return super().__call__(obs)
+
+
+def test_the_serial_kernels_release_the_gil_for_run_groupeds_threads():
+    """D73: two units' kernels run at once only if the serial entry points, the observation fill and the
+    perturbation draws are compiled without the GIL; the threaded ones start numba's own threads instead."""
+    from etc_marl.core import disturbances, observation
+    from etc_marl.core import kernels as kn
+    from etc_marl.core import kernels_soa as soa
+
+    serial = [kn.slot_serial, kn.slot_serial_di, kn.slot_serial_ss, kn.slot_serial_edges_di, kn.observe_di]
+    serial += [soa.slot_serial, soa.slot_serial_edges, observation._fill, observation._fill_history, disturbances.fill]
+    for f in serial:
+        assert f.targetoptions.get("nogil") is True, f.py_func.__name__
+    for f in (kn.slot_parallel_di, soa.slot_parallel):
+        assert not f.targetoptions.get("nogil"), f.py_func.__name__

@@ -45,6 +45,7 @@ preset comparison runs its seeds, so it gives the preset path's numbers.
 
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
 import dataclasses
 import functools
@@ -52,6 +53,7 @@ import json
 import math
 import os
 import textwrap
+import threading
 import tomllib
 from collections import Counter
 from collections.abc import Callable, Sequence
@@ -89,6 +91,7 @@ from etc_marl.analysis.metrics import EpisodeRecord
 from etc_marl.baselines import Always, Never, Periodic, RandomRate, RelativeThreshold
 from etc_marl.baselines.base import Policy
 from etc_marl.baselines.teacher import LookaheadTeacher, bind_privileged
+from etc_marl.core import threads
 from etc_marl.core.metrics import p_tail, r_com, r_com_excl_t0
 from etc_marl.core.observation import Observer
 from etc_marl.core.simulator import BatchSimulator, system_key
@@ -342,7 +345,10 @@ def _run_points_batch(
     observe = Observer(sim, norm, history=history)
     rows = [slice(j * D, (j + 1) * D) for j in range(J)]
     act = np.empty((B, N), np.float64 if eta else np.bool_)  # every policy's decisions (J > 1)
+    stop = getattr(_UNIT, "stop", None)  # run_grouped's, in one of its threads
     for k in range(1, P.shape[0]):
+        if stop is not None and stop.is_set():
+            raise Cancelled(f"stopped at slot {k} of {P.shape[0]}: another unit failed or the run was interrupted")
         obs = clip_observations(observe(), norm)
         if J == 1:
             act = np.asarray(first(obs)).reshape(B, N)
@@ -680,16 +686,28 @@ GROUP_POINTS = 64
 
 
 def run_grouped(
-    tasks: Sequence[BatchTask], done: Callable[[BatchTask, dict], None], *, group: int = GROUP_POINTS
+    tasks: Sequence[BatchTask],
+    done: Callable[[BatchTask, dict], None],
+    *,
+    group: int = GROUP_POINTS,
+    workers: int = 1,
 ) -> None:
     """A local backend of a family comparison (D65): the tasks whose policies may share a simulator
     (:func:`groupable`; same action mode and normalisation, same draws) run together by
     :func:`run_points_draws`, up to ``group`` at a time; the random points with each other alike
     (:func:`run_random_points_draws`, D68); every other task alone, as
-    :func:`~etc_marl.analysis.batches.run_local` runs it. ``done`` is called in task order within a group, once
-    the group has run: an interrupted run keeps the groups that finished (not the points of the one running)."""
+    :func:`~etc_marl.analysis.batches.run_local` runs it.
+
+    The units (a group's part, or a task alone) run on ``workers`` threads (1, the default: one after the
+    other in this thread; :func:`run_family_compare` gives :func:`etc_marl.core.threads.get_num_threads`), each unit
+    in simulators of its own whose serial kernels release the GIL (D73): the records do not depend on which
+    thread ran a unit or when. The random points, the last units of a comparison, are split evenly over the
+    workers. ``done`` is called in this thread, in task order within a unit, as each unit finishes: an
+    interrupted run keeps the units that finished (not those running)."""
     if isinstance(group, bool) or not isinstance(group, int) or group < 1:
         raise ValueError(f"group: got {group!r}, expected a positive number of points")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers: got {workers!r}, expected a positive number of threads")
     groups: dict[tuple, list[BatchTask]] = {}
     for t in tasks:
         pol = t.policy
@@ -699,16 +717,54 @@ def run_grouped(
         else:
             key = ("alone", id(t))
         groups.setdefault(key, []).append(t)
+    units: list[list[BatchTask]] = []
     for members in groups.values():
-        for i in range(0, len(members), group):
-            part = members[i : i + group]
-            if len(part) == 1:
-                done(part[0], run_batch(part[0]))
-                continue
-            run = run_random_points_draws if isinstance(part[0].policy, RandomRate) else run_points_draws
-            recs = run([t.policy for t in part], part[0].scenarios, part[0].seeds)
-            for t, r in zip(part, recs, strict=True):
-                done(t, _columns(t, r))
+        size = group
+        if workers > 1:
+            size = min(group, -(-len(members) // workers))
+        units += [members[i : i + size] for i in range(0, len(members), size)]
+    if workers == 1 or len(units) == 1:
+        for part in units:
+            for t, cols in zip(part, _run_unit(part), strict=True):
+                done(t, cols)
+        return
+    stop = threading.Event()
+    with concurrent.futures.ThreadPoolExecutor(max_workers=min(workers, len(units))) as pool:
+        running = {pool.submit(_run_unit, part, stop): part for part in units}
+        try:
+            for fut in concurrent.futures.as_completed(running):
+                for t, cols in zip(running[fut], fut.result(), strict=True):
+                    done(t, cols)
+        except BaseException:  # an error, or Ctrl-C: no other unit starts, and those running stop at their next slot
+            stop.set()
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+
+
+class Cancelled(Exception):
+    """A unit of :func:`run_grouped` stopped at a slot because another unit failed or the run was interrupted."""
+
+
+#: the stop event of the run_grouped unit this thread runs (_run_points_batch checks it every slot)
+_UNIT = threading.local()
+
+
+def _run_unit(part: Sequence[BatchTask], stop: threading.Event | None = None) -> list[dict]:
+    """The columns of a unit of :func:`run_grouped`, in task order; with ``stop``, a :class:`Cancelled` at the
+    first slot after it is set."""
+    _UNIT.stop = stop
+    try:
+        return _unit_columns(part)
+    finally:
+        _UNIT.stop = None
+
+
+def _unit_columns(part: Sequence[BatchTask]) -> list[dict]:
+    if len(part) == 1:
+        return [run_batch(part[0])]
+    run = run_random_points_draws if isinstance(part[0].policy, RandomRate) else run_points_draws
+    recs = run([t.policy for t in part], part[0].scenarios, part[0].seeds)
+    return [_columns(t, r) for t, r in zip(part, recs, strict=True)]
 
 
 def _columns(task: BatchTask, records: list[EpisodeRecord]) -> dict[str, list]:
@@ -792,7 +848,9 @@ def run_family_compare(
     :func:`etc_marl.analysis.compare.run_compare`; ``batch`` as in :func:`run_draws`. Each point is one batch
     of every draw (a random point's stream is seeded by its batch's first seed: one batch keeps its numbers).
     ``group`` > 1 (this process only, ``runner`` None, ``batch`` "auto"): up to that many points share a simulator
-    (:func:`run_grouped`, D65; the same numbers), and their batch files are written as each group finishes."""
+    (:func:`run_grouped`, D65; the same numbers), the groups run on :func:`etc_marl.core.threads.get_num_threads`
+    threads (D73; ``ETC_MARL_NUM_THREADS=1``: one after the other), and their batch files are written as each
+    group finishes."""
     from etc_marl.analysis.plots import check_format
 
     fam = as_family(family_spec)
@@ -832,7 +890,7 @@ def run_family_compare(
         raise ValueError(f"group: got {group!r}, expected a positive number of points")
     local = runner
     if runner is None and batch == "auto" and group > 1:
-        local = functools.partial(run_grouped, group=group)
+        local = functools.partial(run_grouped, group=group, workers=threads.get_num_threads())
 
     def task_of(label: str, pol: Policy) -> BatchTask:
         key = batch_key(f"draws:{batch}", label, what, seeds)

@@ -62,7 +62,7 @@ def _normal(seed, stream, agent, slot, comp):
     return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def fill(process, seeds, start, dmax, dt, params, state, out):
     """Perturbations of the slots start[e] … start[e] + C − 1 of episodes e, into out [E, C, N, n].
 

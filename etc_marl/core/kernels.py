@@ -450,7 +450,9 @@ def compiled_as(fn, name: str, parallel: bool):
     """``fn`` (a closure of an entry point's maker) compiled as the entry point ``name``: named so before njit reads
     the name, for the on-disk cache's file names of its own (above)."""
     fn.__name__ = fn.__qualname__ = name
-    return njit(cache=True, _nrt=False, parallel=parallel)(fn)
+    # nogil on the serial ones: a process may run several simulators at once in threads (analysis.family_compare's
+    # run_grouped, D73); the threaded ones start numba's own threads instead
+    return njit(cache=True, _nrt=False, parallel=parallel, nogil=not parallel)(fn)
 
 
 slot_serial, slot_parallel, observe, slot_serial_edges, slot_parallel_edges, observe_edges = _entry_points(None, "")

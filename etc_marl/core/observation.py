@@ -189,7 +189,7 @@ def _fill_episode(b, X, gbar, sbar, sides, slots, last_bc, qs, qsd, n, p, symlog
             out[b, i, k] = v
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _fill(X, gbar, sbar, sides, slots, last_bc, qs, qsd, n, p, symlog_on, out):
     """The compiled body of :func:`local_observations`; episodes one after the other."""
     for b in range(X.shape[0]):
@@ -203,7 +203,7 @@ def _fill_parallel(X, gbar, sbar, sides, slots, last_bc, qs, qsd, n, p, symlog_o
         _fill_episode(b, X, gbar, sbar, sides, slots, last_bc, qs, qsd, n, p, symlog_on, out)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _fill_history(slots, last_bc, nbr_ptr, nbr_idx, symlog_on, out):
     """Layout 3's fields (D64) into out[:, :, OBS_DIM:OBS_DIM_HISTORY] from each episode's CSR neighbour lists.
 
