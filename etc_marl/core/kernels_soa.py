@@ -259,11 +259,13 @@ def _agent_terms(Z, W, i, l, k0, kp):
 
 
 @njit(cache=True, _nrt=False, inline="always")
-def _estimator_rates(Z, dZ, r, l, qs, qsd, qsdd, inv_th1, th2, prm):
+def _estimator_rates(Z, dZ, r, l, qs, qsd, qsdd, inv_th1, th2, prm, accurate, adapt):
     """Lane l's rates of the estimate in row r of Z (an agent's self-estimate or an edge's estimate, the same
     columns [QH, S)) into dZ: estimators.accurate_estimator_rhs with the DI's model (M̂ = θ̄₁ I of the message,
-    inv_th1 = 1.0/θ̄₁, th2 = θ̄₂) for the estimate of an agent whose target is qs; D10's constant one held."""
-    if prm.estimator == ACCURATE:
+    inv_th1 = 1.0/θ̄₁, th2 = θ̄₂) for the estimate of an agent whose target is qs; D10's constant one held.
+    ``accurate`` (prm.estimator == ACCURATE) and ``adapt`` (prm.gamma != 0) are literals at the call sites
+    (:func:`_rhs`, :func:`_edge_rates`)."""
+    if accurate:
         kp, kg, ks, k0, gamma = prm.kp, prm.kg, prm.ks, prm.k0, prm.gamma
         qh = (Z[_z(r, QH, l)], Z[_z(r, QH + 1, l)], 0.0)
         qhd = (Z[_z(r, QHD, l)], Z[_z(r, QHD + 1, l)], 0.0)
@@ -282,7 +284,7 @@ def _estimator_rates(Z, dZ, r, l, qs, qsd, qsdd, inv_th1, th2, prm):
         acc = vec3.scale(inv_th1, vec3.sub(tau_hat, cq))
         dZ[_z(r, QHD, l)] = acc[0]
         dZ[_z(r, QHD + 1, l)] = acc[1]
-        if gamma == 0.0:
+        if not adapt:
             dZ[_z(r, THH, l)] = 0.0
             dZ[_z(r, THH + 1, l)] = 0.0
         else:
@@ -304,14 +306,59 @@ def _edge_rates(EZ, dEZ, EW, rows, W, M, nbr_idx, prm):
     """dEZ = the rates of the chunk's per-edge estimates EZ that it computes (rows[e] = e: some lane's edge e does
     not hold its sender's self-estimate; edges.rates): receiver i's estimate of sender j runs j's estimator from
     the θ̄ of the last message edge e took (rows EM of the edge data EW). The reference rows are _rhs's."""
+    adapt = prm.gamma != 0.0
     for e in range(M):
         if rows[e] == edge_ops.SELF:
             continue
         j = nbr_idx[e]
-        for l in range(LANES):
-            q1s, qsd, qsdd = _ref3(W, l)
-            qs = _target3(W, j, q1s, l)  # the sender's q_j*
-            _estimator_rates(EZ, dEZ, e, l, qs, qsd, qsdd, EW[_e(e, 0, l)], EW[_e(e, 1, l)], prm)
+        if adapt:
+            for l in range(LANES):
+                _edge_lane(EZ, dEZ, EW, W, e, j, l, prm, True)
+        else:
+            for l in range(LANES):
+                _edge_lane(EZ, dEZ, EW, W, e, j, l, prm, False)
+
+
+@njit(cache=True, _nrt=False, inline="always")
+def _edge_lane(EZ, dEZ, EW, W, e, j, l, prm, adapt):
+    """Lane l of :func:`_edge_rates` for edge e from sender j (the accurate estimator; ``adapt`` a literal)."""
+    q1s, qsd, qsdd = _ref3(W, l)
+    qs = _target3(W, j, q1s, l)  # the sender's q_j*
+    _estimator_rates(EZ, dEZ, e, l, qs, qsd, qsdd, EW[_e(e, 0, l)], EW[_e(e, 1, l)], prm, True, adapt)
+
+
+@njit(cache=True, _nrt=False, inline="always")
+def _agent_lane(Z, dZ, W, i, l, kp, kg, ks, k0, gamma, prm, accurate, adapt):
+    """Lane l of agent i's rates in :func:`_rhs`: the closed loop (eqs. (1), (19), (20)) and its self-estimate
+    (eq. (21) or D10's constant one); ``accurate`` and ``adapt`` (γ ≠ 0) literals, so that the lane loop has no
+    branch."""
+    qi, qdi, qs, qsd, qsdd, gb, sb, pb, pbd = _agent_terms(Z, W, i, l, k0, kp)
+    # τ_i (control.control_input with the DI's M̄ = θ̄₁ I, C̄ = θ̄₂ ‖q̇‖ I)
+    nv = vec3.norm(qdi)
+    y_theta = vec3.add(vec3.scale(Z[_z(i, TH, l)], pbd), vec3.scale(Z[_z(i, TH + 1, l)] * nv, pb))
+    tau = vec3.sub(vec3.scale(-1.0, vec3.axpy(ks, sb, vec3.scale(kg, gb))), y_theta)
+    d = (W[_a(i, D, l)], W[_a(i, D + 1, l)], 0.0)  # earth frame (the DI has no body frame: qualifies)
+    # M(q) q̈ = τ + d − C(q, q̇) q̇ with the true θ (eq. 1)
+    rhs = vec3.sub(vec3.add(tau, d), vec3.scale(W[_a(i, TT + 1, l)] * nv, qdi))
+    acc = vec3.scale(W[_a(i, TT, l)], rhs)  # the row holds 1.0/θ₁
+    dZ[_z(i, Q, l)] = qdi[0]
+    dZ[_z(i, Q + 1, l)] = qdi[1]
+    dZ[_z(i, QD, l)] = acc[0]
+    dZ[_z(i, QD + 1, l)] = acc[1]
+    if not adapt:  # θ̄̇_i = γ Yᵀ s̄_i (eq. 20), Y = [p̄̇, ‖q̇‖ p̄]
+        dZ[_z(i, TH, l)] = 0.0
+        dZ[_z(i, TH + 1, l)] = 0.0
+    else:
+        a0 = 0.0
+        a0 += pbd[0] * sb[0]
+        a0 += pbd[1] * sb[1]
+        a1 = 0.0
+        a1 += nv * pb[0] * sb[0]
+        a1 += nv * pb[1] * sb[1]
+        dZ[_z(i, TH, l)] = gamma * a0
+        dZ[_z(i, TH + 1, l)] = gamma * a1
+    # the self-estimate q̂_i^i (the row THM holds 1.0/θ̄₁ of i's last message)
+    _estimator_rates(Z, dZ, i, l, qs, qsd, qsdd, W[_a(i, THM, l)], W[_a(i, THM + 1, l)], prm, accurate, adapt)
 
 
 @njit(cache=True, _nrt=False, error_model="numpy")
@@ -320,37 +367,26 @@ def _rhs(Z, dZ, W, N, t, q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm, EZ, dEZ, EW,
     (eqs. (1), (19), (20)) and the estimators (eq. (21) or D10's constant one); with per-edge estimates (D38; EZ,
     dEZ, EW, rows None on the shared path) also the rates dEZ of the edges the chunk computes (_edge_rates)."""
     kp, kg, ks, k0, gamma = prm.kp, prm.kg, prm.ks, prm.k0, prm.gamma
+    accurate = prm.estimator == ACCURATE
+    adapt = gamma != 0.0
     _reference_lanes(prm, t, q1s0, b0, L, W)
     for i in range(N):
         _gradient_sums(Z, W, i, nbr_ptr, nbr_idx, nbr_w, k0, EZ, rows)
-        for l in range(LANES):
-            qi, qdi, qs, qsd, qsdd, gb, sb, pb, pbd = _agent_terms(Z, W, i, l, k0, kp)
-            # τ_i (control.control_input with the DI's M̄ = θ̄₁ I, C̄ = θ̄₂ ‖q̇‖ I)
-            nv = vec3.norm(qdi)
-            y_theta = vec3.add(vec3.scale(Z[_z(i, TH, l)], pbd), vec3.scale(Z[_z(i, TH + 1, l)] * nv, pb))
-            tau = vec3.sub(vec3.scale(-1.0, vec3.axpy(ks, sb, vec3.scale(kg, gb))), y_theta)
-            d = (W[_a(i, D, l)], W[_a(i, D + 1, l)], 0.0)  # earth frame (the DI has no body frame: qualifies)
-            # M(q) q̈ = τ + d − C(q, q̇) q̇ with the true θ (eq. 1)
-            rhs = vec3.sub(vec3.add(tau, d), vec3.scale(W[_a(i, TT + 1, l)] * nv, qdi))
-            acc = vec3.scale(W[_a(i, TT, l)], rhs)  # the row holds 1.0/θ₁
-            dZ[_z(i, Q, l)] = qdi[0]
-            dZ[_z(i, Q + 1, l)] = qdi[1]
-            dZ[_z(i, QD, l)] = acc[0]
-            dZ[_z(i, QD + 1, l)] = acc[1]
-            if gamma == 0.0:  # θ̄̇_i = γ Yᵀ s̄_i (eq. 20), Y = [p̄̇, ‖q̇‖ p̄]
-                dZ[_z(i, TH, l)] = 0.0
-                dZ[_z(i, TH + 1, l)] = 0.0
+        # one lane loop per case, its branches decided here: left inside, LLVM if-converts them into masked
+        # stores (vmaskmovpd), which AMD's cores run microcoded (docs/PERFORMANCE.md, "Masked stores")
+        if accurate:
+            if adapt:
+                for l in range(LANES):
+                    _agent_lane(Z, dZ, W, i, l, kp, kg, ks, k0, gamma, prm, True, True)
             else:
-                a0 = 0.0
-                a0 += pbd[0] * sb[0]
-                a0 += pbd[1] * sb[1]
-                a1 = 0.0
-                a1 += nv * pb[0] * sb[0]
-                a1 += nv * pb[1] * sb[1]
-                dZ[_z(i, TH, l)] = gamma * a0
-                dZ[_z(i, TH + 1, l)] = gamma * a1
-            # the self-estimate q̂_i^i (the row THM holds 1.0/θ̄₁ of i's last message)
-            _estimator_rates(Z, dZ, i, l, qs, qsd, qsdd, W[_a(i, THM, l)], W[_a(i, THM + 1, l)], prm)
+                for l in range(LANES):
+                    _agent_lane(Z, dZ, W, i, l, kp, kg, ks, k0, gamma, prm, True, False)
+        elif adapt:
+            for l in range(LANES):
+                _agent_lane(Z, dZ, W, i, l, kp, kg, ks, k0, gamma, prm, False, True)
+        else:
+            for l in range(LANES):
+                _agent_lane(Z, dZ, W, i, l, kp, kg, ks, k0, gamma, prm, False, False)
     if rows is not None:
         if prm.estimator == ACCURATE:  # the constant estimator's edges are held by _chunk_slot (_edges_hold)
             _edge_rates(EZ, dEZ, EW, rows, W, nbr_ptr[N], nbr_idx, prm)
