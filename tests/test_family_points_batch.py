@@ -188,3 +188,31 @@ def test_the_serial_kernels_release_the_gil_for_run_groupeds_threads():
         assert f.targetoptions.get("nogil") is True, f.py_func.__name__
     for f in (kn.slot_parallel_di, soa.slot_parallel):
         assert not f.targetoptions.get("nogil"), f.py_func.__name__
+
+
+def test_grouped_units_on_threads_never_enter_numbas_threads(monkeypatch):
+    """D73: a unit's simulators are serial and so is their observation fill, however large the batch; two
+    Python threads entering a threaded numba function at once is what the workqueue layer aborts on."""
+    from etc_marl.analysis.batches import BatchTask
+    from etc_marl.core import threads
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("a threaded numba function was entered from a run_grouped unit")
+
+    monkeypatch.setattr(threads, "THREADED_MIN_B", 2)  # every batch here would otherwise fill on numba's threads
+    monkeypatch.setattr(threads, "run_threaded", refuse)
+    scs, seeds = _draws(4)
+    makes = [lambda: Periodic(2), lambda: Periodic(3), lambda: StaticThreshold(0.05), lambda: RandomRate(0.2)]
+    tasks = [
+        BatchTask(f"k{i}", "f", "f", {}, f"p{i}", make(), 0, scs, seeds, job=draws_columns)
+        for i, make in enumerate(makes)
+    ]
+    got = {}
+    run_grouped(tasks, lambda t, cols: got.__setitem__(t.key, cols), workers=2)
+    assert sorted(got) == [f"k{i}" for i in range(4)]
+    # the same switch, seen directly: a serial simulator's fill is serial, a threaded one's threaded
+    from etc_marl import BatchSimulator
+    from etc_marl.core.observation import threaded_fill
+
+    assert not threaded_fill(BatchSimulator(scs[0], 4, parallel=False))
+    assert threaded_fill(BatchSimulator(scs[0], 4, parallel=True))

@@ -203,6 +203,14 @@ def _fill_parallel(X, gbar, sbar, sides, slots, last_bc, qs, qsd, n, p, symlog_o
         _fill_episode(b, X, gbar, sbar, sides, slots, last_bc, qs, qsd, n, p, symlog_on, out)
 
 
+def threaded_fill(sim) -> bool:
+    """Whether the observation of ``sim`` is filled on numba's threads: a batch large enough for them
+    (:func:`etc_marl.core.threads.use_threaded`) whose simulator itself runs threaded. A simulator made serial
+    (``parallel=False``) keeps its fill serial too, so that several may run at once in Python threads (D73): a
+    threaded fill entered from two threads at once is what numba's workqueue layer aborts on."""
+    return bool(getattr(sim, "parallel", True)) and threads.use_threaded(sim.B)
+
+
 @njit(cache=True, nogil=True)
 def _fill_history(slots, last_bc, nbr_ptr, nbr_idx, symlog_on, out):
     """Layout 3's fields (D64) into out[:, :, OBS_DIM:OBS_DIM_HISTORY] from each episode's CSR neighbour lists.
@@ -258,7 +266,7 @@ def local_observations(
     else:
         qs, qsd_full = sim.reference()
         qsd = qsd_full[:, 0]
-    fill = functools.partial(threads.run_threaded, _fill_parallel) if threads.use_threaded(sim.B) else _fill
+    fill = functools.partial(threads.run_threaded, _fill_parallel) if threaded_fill(sim) else _fill
     fill(
         sim.X,
         sim.gbar,
@@ -314,7 +322,7 @@ class Observer:
 
     def __call__(self, out: np.ndarray | None = None) -> np.ndarray:
         sim = self.sim
-        if out is None and self._bound is not None and not threads.use_threaded(sim.B):
+        if out is None and self._bound is not None and not threaded_fill(sim):
             out = np.empty(self.shape, dtype=np.float32)
             self._entry(*self._bound, out)
             return out
@@ -326,7 +334,7 @@ class Observer:
         else:
             targets = self._free
         tail = (*targets, sim.n, sim.p, self.symlog, out)
-        if threads.use_threaded(sim.B):
+        if threaded_fill(sim):
             threads.run_threaded(_fill_parallel, *self._head, *tail)
         elif self._entry is not None and out.flags.carray:
             self._entry(*self._head, *tail)
