@@ -37,6 +37,7 @@ from etc_marl.core import layout as state_layout  # this module's own layout() i
 from etc_marl.core import threads
 from etc_marl.core.action_maps import inverse_symlog
 from etc_marl.core.layout import LHS1, LHS2, RHS1, RHS2
+from etc_marl.core.symlog import symlog_f32
 
 # fmt: off
 FIELDS: tuple[tuple[str, int], ...] = (
@@ -149,58 +150,84 @@ def check_normalization(value: str) -> str:
     return value
 
 
-@njit(cache=True)
-def _fill_episode(b, X, gbar, sbar, sides, slots, last_bc, qs, qsd, n, p, symlog_on, out):
-    """Episode b's rows of :func:`local_observations` (one pass)."""
+#: episodes per block of the fill: their entries go through symlog_f32 together (≈ 100 KB of scratch at N = 6)
+FILL_BLOCK = 16
+
+
+@njit(cache=True, nogil=True)
+def _fill_block(b0, b1, X, gbar, sbar, sides, slots, last_bc, qs, qsd, n, p, symlog_on, out, raw, scratch, vals):
+    """Episodes b0 … b1 − 1 of :func:`local_observations`: their raw entries into ``raw`` [(b1 − b0)·N·OBS_DIM]
+    float64, then the symlog to float32 of them all at once (:func:`etc_marl.core.symlog.symlog_f32`, D74: the
+    library's log1p's float32, entry for entry) into ``vals``, then into ``out``. scratch: [4, ≥ len(raw)]."""
     N = X.shape[1]
+    D = OBS_DIM
     Q = state_layout.q(n, p)
     QD = state_layout.qd(n, p)
     QH = state_layout.q_hat(n, p)
     QHD = state_layout.qd_hat(n, p)
-    row = np.zeros(OBS_DIM)
-    for i in range(N):
-        for k in range(OBS_DIM):
-            row[k] = 0.0
-        for k in range(n):
-            row[_E + k] = X[b, i, QH + k] - X[b, i, Q + k]  # e_i^i = q̂_i − q_i
-            row[_E_DOT + k] = X[b, i, QHD + k] - X[b, i, QD + k]  # ė_i^i = q̂̇_i − q̇_i
-            row[_G_BAR + k] = gbar[b, i, k]
-            row[_S_BAR + k] = sbar[b, i, k]
-            row[_V_ERR + k] = X[b, i, QD + k] - qsd[b, k]  # q̇_i − q̇_i*
-            row[_EPS + k] = X[b, i, Q + k] - qs[b, i, k]  # ε_i = q_i − q_i*
-        row[_LHS1] = sides[b, i, LHS1]
-        row[_RHS1] = sides[b, i, RHS1]
-        row[_LHS2] = sides[b, i, LHS2]
-        row[_RHS2] = sides[b, i, RHS2]
-        row[_MARGIN1] = sides[b, i, RHS1] - sides[b, i, LHS1]
-        row[_MARGIN2] = sides[b, i, LHS2] - sides[b, i, RHS2]
-        row[_SINCE] = slots[b] - 1 - last_bc[b, i]  # slots since the last broadcast (0 right after one)
-        for k in range(OBS_DIM):
-            x = row[k]
-            # log1p(±0) = ±0, so an exact zero (the DI's third components, ε without a reference, e and ė after a
-            # broadcast: a third to a half of a row) skips the call, 80 % of the fill's time, with the same bits
-            if symlog_on and x != 0.0:
-                x = np.log1p(x) if x >= 0.0 else -np.log1p(-x)
-            v = np.float32(x)
-            # a negative margin too small for float32 would become −0.0, which compares ≥ 0: keep it
-            # negative so that Theorem 1 decided from the observation is exactly the simulator's decision
-            if (k == _MARGIN1 or k == _MARGIN2) and x < 0.0 and v == 0.0:
-                v = np.float32(-1e-45)
-            out[b, i, k] = v
+    K = (b1 - b0) * N * D
+    for j in range(K):
+        raw[j] = 0.0
+    for b in range(b0, b1):
+        for i in range(N):
+            r = ((b - b0) * N + i) * D
+            for k in range(n):
+                raw[r + _E + k] = X[b, i, QH + k] - X[b, i, Q + k]  # e_i^i = q̂_i − q_i
+                raw[r + _E_DOT + k] = X[b, i, QHD + k] - X[b, i, QD + k]  # ė_i^i = q̂̇_i − q̇_i
+                raw[r + _G_BAR + k] = gbar[b, i, k]
+                raw[r + _S_BAR + k] = sbar[b, i, k]
+                raw[r + _V_ERR + k] = X[b, i, QD + k] - qsd[b, k]  # q̇_i − q̇_i*
+                raw[r + _EPS + k] = X[b, i, Q + k] - qs[b, i, k]  # ε_i = q_i − q_i*
+            raw[r + _LHS1] = sides[b, i, LHS1]
+            raw[r + _RHS1] = sides[b, i, RHS1]
+            raw[r + _LHS2] = sides[b, i, LHS2]
+            raw[r + _RHS2] = sides[b, i, RHS2]
+            raw[r + _MARGIN1] = sides[b, i, RHS1] - sides[b, i, LHS1]
+            raw[r + _MARGIN2] = sides[b, i, LHS2] - sides[b, i, RHS2]
+            raw[r + _SINCE] = slots[b] - 1 - last_bc[b, i]  # slots since the last broadcast (0 right after one)
+    if symlog_on:
+        symlog_f32(raw[:K], scratch, vals[:K])
+    else:
+        for j in range(K):
+            vals[j] = np.float32(raw[j])
+    for b in range(b0, b1):
+        for i in range(N):
+            r = ((b - b0) * N + i) * D
+            for k in range(D):
+                v = vals[r + k]
+                # a negative margin too small for float32 would become −0.0, which compares ≥ 0: keep it
+                # negative so that Theorem 1 decided from the observation is exactly the simulator's decision
+                if (k == _MARGIN1 or k == _MARGIN2) and raw[r + k] < 0.0 and v == 0.0:
+                    v = np.float32(-1e-45)
+                out[b, i, k] = v
 
 
 @njit(cache=True, nogil=True)
 def _fill(X, gbar, sbar, sides, slots, last_bc, qs, qsd, n, p, symlog_on, out):
-    """The compiled body of :func:`local_observations`; episodes one after the other."""
-    for b in range(X.shape[0]):
-        _fill_episode(b, X, gbar, sbar, sides, slots, last_bc, qs, qsd, n, p, symlog_on, out)
+    """The compiled body of :func:`local_observations`; blocks of :data:`FILL_BLOCK` episodes one after the
+    other."""
+    B, N = X.shape[0], X.shape[1]
+    K = min(B, FILL_BLOCK) * N * OBS_DIM
+    raw = np.empty(K)
+    scratch = np.empty((4, K))
+    vals = np.empty(K, dtype=np.float32)
+    for b0 in range(0, B, FILL_BLOCK):
+        b1 = min(B, b0 + FILL_BLOCK)
+        _fill_block(b0, b1, X, gbar, sbar, sides, slots, last_bc, qs, qsd, n, p, symlog_on, out, raw, scratch, vals)
 
 
 @njit(cache=True, parallel=True)
 def _fill_parallel(X, gbar, sbar, sides, slots, last_bc, qs, qsd, n, p, symlog_on, out):
-    """As :func:`_fill`, episodes spread over threads (large batches)."""
-    for b in prange(X.shape[0]):
-        _fill_episode(b, X, gbar, sbar, sides, slots, last_bc, qs, qsd, n, p, symlog_on, out)
+    """As :func:`_fill`, the blocks spread over threads (large batches), each with scratch of its own."""
+    B, N = X.shape[0], X.shape[1]
+    K = FILL_BLOCK * N * OBS_DIM
+    for c in prange((B + FILL_BLOCK - 1) // FILL_BLOCK):
+        b0 = c * FILL_BLOCK
+        b1 = min(B, b0 + FILL_BLOCK)
+        raw = np.empty(K)
+        scratch = np.empty((4, K))
+        vals = np.empty(K, dtype=np.float32)
+        _fill_block(b0, b1, X, gbar, sbar, sides, slots, last_bc, qs, qsd, n, p, symlog_on, out, raw, scratch, vals)
 
 
 def threaded_fill(sim) -> bool:
