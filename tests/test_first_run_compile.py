@@ -194,4 +194,4 @@ def test_the_helper_compiles_what_the_slots_compilation_then_loads(tmp_path):
     )
     compiled = set(json.loads(out.stdout.decode().splitlines()[-1]))
     assert {"slot_serial_di", "_episode_slot", "_rhs", "fill"} <= compiled
-    assert not compiled & {"_observe_episode", "_fill", "_fill_episode", "observe_di"}
+    assert not compiled & {"_observe_episode", "_fill", "_fill_block", "symlog_f32", "fast_log1p", "observe_di"}
