@@ -701,9 +701,11 @@ def run_grouped(
     The units (a group's part, or a task alone) run on ``workers`` threads (1, the default: one after the
     other in this thread; :func:`run_family_compare` gives :func:`etc_marl.core.threads.get_num_threads`), each unit
     in simulators of its own whose serial kernels release the GIL (D73): the records do not depend on which
-    thread ran a unit or when. The random points, the last units of a comparison, are split evenly over the
-    workers. ``done`` is called in this thread, in task order within a unit, as each unit finishes: an
-    interrupted run keeps the units that finished (not those running)."""
+    thread ran a unit or when. With more than one worker each group is cut into ``workers`` parts of about equal
+    size (at most ``group`` points each), so that no thread idles while another runs a whole group (the random
+    points come last in a comparison: nothing else would keep the other threads busy). ``done`` is called in this
+    thread, in task order within a unit, as each unit finishes: an interrupted run keeps the units that finished
+    (not those running)."""
     if isinstance(group, bool) or not isinstance(group, int) or group < 1:
         raise ValueError(f"group: got {group!r}, expected a positive number of points")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
