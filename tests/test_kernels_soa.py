@@ -180,3 +180,34 @@ def test_not_qualifying_batches_are_left_untouched():
 def test_small_batches_and_the_ship_do_not_try_it():
     assert BatchSimulator(preset("di-formation"), soa.SOA_MIN_B - 1)._soa is None
     assert BatchSimulator(preset("ss-formation"), 64)._soa is None
+
+
+@pytest.mark.parametrize("estimator", ["accurate", "constant"])
+@pytest.mark.parametrize("gamma", [0.0, 0.5])
+def test_a_simulator_runs_its_cases_entry_point_and_another_cases_refuses(estimator, gamma):
+    """Each case (estimator, γ ≠ 0) has entry points that compile its right-hand side alone; the simulator takes
+    its own case's, which equal the generic entry point bit for bit; another case's return False, touching
+    nothing (its loops are not this batch's)."""
+    sc = _di(estimator=estimator)
+    sc = dataclasses.replace(sc, gains=dataclasses.replace(sc.gains, gamma=gamma))
+    case = (estimator == "accurate", gamma != 0.0)
+    sims = [BatchSimulator(sc, 40, parallel=False) for _ in range(2)]
+    assert sims[0]._soa is soa.CASE_KERNELS[case][0]
+    for sim in sims:
+        sim.reset(seed=4)
+
+    def args(sim):
+        pert = sim._k_drawn if sim._perturbed else sim._k_unperturbed
+        head = (sim._k_episodes, sim.trigger(), np.ones(40, dtype=np.bool_), pert, sim._k_missions, sim._k_graphs)
+        return (*head, sim._k_params, sim._soa_scratch, sim._k_outputs)
+
+    for other, kernels in soa.CASE_KERNELS.items():
+        if other != case:
+            before = {name: getattr(sims[0], name).copy() for name in ARRAYS}
+            assert not kernels[0](*args(sims[0]))
+            for name in ARRAYS:
+                assert np.array_equal(bits(getattr(sims[0], name)), bits(before[name])), (other, name)
+    for _ in range(5):
+        assert soa.slot_serial(*args(sims[0])) and sims[1]._soa(*args(sims[1]))
+        for name in ARRAYS:
+            assert np.array_equal(bits(getattr(sims[0], name)), bits(getattr(sims[1], name))), name

@@ -20,6 +20,10 @@ the manoeuvres' per-episode references lane by lane with :func:`etc_marl.core.re
 ``error_model="numpy"``: a division by zero gives ±inf where the present kernel raises ZeroDivisionError
 (a zero mass: not a state the simulator reaches) — the check would stop the vectoriser.
 
+Cases: the estimator (accurate or constant) and whether θ̄ adapts (γ ≠ 0) decide, outside the lane loops, which
+of four loops runs; :data:`CASE_KERNELS` holds each case's entry points, which compile that case alone (what a
+BatchSimulator runs), and :func:`slot_serial` & co. every case (docs/PERFORMANCE.md, "Masked stores").
+
 When (D56): :func:`slot_serial` / :func:`slot_parallel` first check that the batch qualifies — every episode
 active, none diverged, all at the same slot, all with episode 0's graph (K, hence α_M) — and return False
 without touching anything when it does not, for the caller to run the present kernel. The model must be the
@@ -302,11 +306,10 @@ def _estimator_rates(Z, dZ, r, l, qs, qsd, qsdd, inv_th1, th2, prm, accurate, ad
 
 
 @njit(cache=True, _nrt=False, error_model="numpy")
-def _edge_rates(EZ, dEZ, EW, rows, W, M, nbr_idx, prm):
+def _edge_rates(EZ, dEZ, EW, rows, W, M, nbr_idx, prm, adapt):
     """dEZ = the rates of the chunk's per-edge estimates EZ that it computes (rows[e] = e: some lane's edge e does
     not hold its sender's self-estimate; edges.rates): receiver i's estimate of sender j runs j's estimator from
     the θ̄ of the last message edge e took (rows EM of the edge data EW). The reference rows are _rhs's."""
-    adapt = prm.gamma != 0.0
     for e in range(M):
         if rows[e] == edge_ops.SELF:
             continue
@@ -362,18 +365,17 @@ def _agent_lane(Z, dZ, W, i, l, kp, kg, ks, k0, gamma, prm, accurate, adapt):
 
 
 @njit(cache=True, _nrt=False, error_model="numpy")
-def _rhs(Z, dZ, W, N, t, q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm, EZ, dEZ, EW, rows):
+def _rhs(Z, dZ, W, N, t, q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm, EZ, dEZ, EW, rows, accurate, adapt):
     """dZ = dX/dt of the chunk's lanes at time t (kernels._rhs for the double integrator): the closed loop
     (eqs. (1), (19), (20)) and the estimators (eq. (21) or D10's constant one); with per-edge estimates (D38; EZ,
     dEZ, EW, rows None on the shared path) also the rates dEZ of the edges the chunk computes (_edge_rates)."""
     kp, kg, ks, k0, gamma = prm.kp, prm.kg, prm.ks, prm.k0, prm.gamma
-    accurate = prm.estimator == ACCURATE
-    adapt = gamma != 0.0
     _reference_lanes(prm, t, q1s0, b0, L, W)
     for i in range(N):
         _gradient_sums(Z, W, i, nbr_ptr, nbr_idx, nbr_w, k0, EZ, rows)
-        # one lane loop per case, its branches decided here: left inside, LLVM if-converts them into masked
-        # stores (vmaskmovpd), which AMD's cores run microcoded (docs/PERFORMANCE.md, "Masked stores")
+        # one lane loop per case, its branches decided here (at compile time: the flags are literals): left
+        # inside, LLVM if-converts them into masked stores (vmaskmovpd), which AMD's cores run microcoded
+        # (docs/PERFORMANCE.md, "Masked stores")
         if accurate:
             if adapt:
                 for l in range(LANES):
@@ -388,8 +390,8 @@ def _rhs(Z, dZ, W, N, t, q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm, EZ, dEZ, EW,
             for l in range(LANES):
                 _agent_lane(Z, dZ, W, i, l, kp, kg, ks, k0, gamma, prm, False, False)
     if rows is not None:
-        if prm.estimator == ACCURATE:  # the constant estimator's edges are held by _chunk_slot (_edges_hold)
-            _edge_rates(EZ, dEZ, EW, rows, W, nbr_ptr[N], nbr_idx, prm)
+        if accurate:  # the constant estimator's edges are held by _chunk_slot (_edges_hold)
+            _edge_rates(EZ, dEZ, EW, rows, W, nbr_ptr[N], nbr_idx, prm, adapt)
 
 
 @njit(cache=True, _nrt=False, error_model="numpy")
@@ -632,11 +634,12 @@ def _edges_out(b0, L, edges, Z, EZ, ex0, rows, M, nbr_idx, bad):
 
 
 @njit(cache=True, _nrt=False, error_model="numpy")
-def _chunk_slot(b0, L, w, ep, broadcast, dist, msn, graph, prm, scr, out, edges, escr):
+def _chunk_slot(b0, L, w, ep, broadcast, dist, msn, graph, prm, scr, out, edges, escr, accurate, adapt):
     """One slot of episodes b0 … b0 + L − 1 (L ≤ LANES) on thread w: kernels._episode_slot, lanes innermost.
     Lanes past L (the last chunk's padding) compute lane 0's episode again and are never written back. edges,
     escr: the Edges and the EdgeSoAScratch of per-edge estimates (D38, D60), or None (shared estimates: every
-    per-edge step below is pruned at compile time)."""
+    per-edge step below is pruned at compile time). ``accurate`` (prm.estimator == ACCURATE) and ``adapt``
+    (prm.gamma != 0) literals: each case compiles its own right-hand side, one lane loop (:func:`_case`)."""
     X = ep.X
     N = X.shape[1]
     slot = ep.slots[b0]  # one clock (qualifies)
@@ -688,11 +691,11 @@ def _chunk_slot(b0, L, w, ep, broadcast, dist, msn, graph, prm, scr, out, edges,
     h = (t1 - t0) / prm.substeps
     nbr_ptr, nbr_idx, nbr_w = graph.nbr_ptr, graph.nbr_idx, graph.nbr_w
     # the edges' trial states: their own stage under the accurate estimator, EZ itself under the constant one
-    moving = prm.estimator == ACCURATE
+    moving = accurate
     etr = ext if moving else EZ
     for s_ in range(prm.substeps):
         t = t0 + s_ * h
-        _rhs(Z, k1, W, N, t, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm, EZ, ek1, EW, rows)
+        _rhs(Z, k1, W, N, t, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm, EZ, ek1, EW, rows, accurate, adapt)
         for f in range(F):
             xt[f] = Z[f] + 0.5 * h * k1[f]
         if edges is not None:
@@ -700,17 +703,18 @@ def _chunk_slot(b0, L, w, ep, broadcast, dist, msn, graph, prm, scr, out, edges,
                 _edges_combine(ext, EZ, ek1, 0.5 * h, rows, M)
             else:  # the step and its trial states at once (_edges_hold)
                 _edges_hold(EZ, rows, M)
-        _rhs(xt, k2, W, N, t + 0.5 * h, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm, etr, ek2, EW, rows)
+        tm = t + 0.5 * h
+        _rhs(xt, k2, W, N, tm, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm, etr, ek2, EW, rows, accurate, adapt)
         for f in range(F):
             xt[f] = Z[f] + 0.5 * h * k2[f]
         if edges is not None and moving:
             _edges_combine(ext, EZ, ek2, 0.5 * h, rows, M)
-        _rhs(xt, k3, W, N, t + 0.5 * h, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm, etr, ek3, EW, rows)
+        _rhs(xt, k3, W, N, tm, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm, etr, ek3, EW, rows, accurate, adapt)
         for f in range(F):
             xt[f] = Z[f] + h * k3[f]
         if edges is not None and moving:
             _edges_combine(ext, EZ, ek3, h, rows, M)
-        _rhs(xt, k4, W, N, t + h, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm, etr, ek4, EW, rows)
+        _rhs(xt, k4, W, N, t + h, ep.q1s0, b0, L, nbr_ptr, nbr_idx, nbr_w, prm, etr, ek4, EW, rows, accurate, adapt)
         for f in range(F):
             Z[f] += h / 6.0 * (k1[f] + 2.0 * k2[f] + 2.0 * k3[f] + k4[f])
         if edges is not None and moving:
@@ -764,6 +768,56 @@ def _chunk_slot(b0, L, w, ep, broadcast, dist, msn, graph, prm, scr, out, edges,
         ep.slots[b] += 1
 
 
+@njit(cache=True, _nrt=False)
+def _case(prm):
+    """(accurate, adapt) of the parameters: the case whose compiled slot runs them (:func:`_chunk_slot`)."""
+    return prm.estimator == ACCURATE, prm.gamma != 0.0
+
+
+@njit(cache=True, _nrt=False)
+def _chunk_any(b0, L, w, ep, broadcast, dist, msn, graph, prm, scr, out, edges, escr):
+    """:func:`_chunk_slot` in the parameters' case, chosen at run time: the generic entry points' (every case
+    compiled in)."""
+    accurate, adapt = _case(prm)
+    if accurate:
+        if adapt:
+            _chunk_slot(b0, L, w, ep, broadcast, dist, msn, graph, prm, scr, out, edges, escr, True, True)
+        else:
+            _chunk_slot(b0, L, w, ep, broadcast, dist, msn, graph, prm, scr, out, edges, escr, True, False)
+    elif adapt:
+        _chunk_slot(b0, L, w, ep, broadcast, dist, msn, graph, prm, scr, out, edges, escr, False, True)
+    else:
+        _chunk_slot(b0, L, w, ep, broadcast, dist, msn, graph, prm, scr, out, edges, escr, False, False)
+
+
+def _chunk_of(case: tuple[bool, bool] | None):
+    """The chunk function and the parameter check of one case's entry points (None: the generic ones, every
+    case). A case's flags reach :func:`_chunk_slot` as closure constants, which numba passes on as literals, so
+    that its entry points compile that case's right-hand side alone (the generic ones compile all four: a DI
+    batch's first SoA slot from an empty cache took 22–23 s with one lane loop, 34–38 s with four)."""
+    if case is None:
+        return _chunk_any, _any_case
+    acc, ad = case
+
+    def chunk(b0, L, w, ep, broadcast, dist, msn, graph, prm, scr, out, edges, escr):
+        _chunk_slot(b0, L, w, ep, broadcast, dist, msn, graph, prm, scr, out, edges, escr, acc, ad)
+
+    def matches(prm):
+        a, d = _case(prm)
+        return a == acc and d == ad
+
+    tag = f"_{'accurate' if acc else 'constant'}{'_adapt' if ad else ''}"
+    return (
+        kn.compiled_as(chunk, "chunk" + tag, parallel=False),
+        kn.compiled_as(matches, "matches" + tag, parallel=False),
+    )
+
+
+@njit(cache=True, _nrt=False)
+def _any_case(prm):
+    return True
+
+
 # The entry points: the shared estimates' (slot_serial, slot_parallel) and the per-edge ones (D38, D60: with the
 # EdgeSoAScratch and the Edges last), two definitions each made serial (range, chunk after chunk) and threaded
 # (prange over the chunks) by _slots, each a dispatcher with its own name and cache files (kernels._entry_points
@@ -771,9 +825,11 @@ def _chunk_slot(b0, L, w, ep, broadcast, dist, msn, graph, prm, scr, out, edges,
 # be built in the same function (kernels' entry points), so no helper can do it; nor can one definition with the
 # edges' two arguments optional (None when omitted): numba's parfor array analysis then fails on the
 # `None if edges is None else Edges(*edges)` of the threaded one (numba 0.68, "Dimension mismatch" on its phi).
-def _slots(loop, parallel: bool) -> tuple:
+def _slots(loop, parallel: bool, case: tuple[bool, bool] | None = None) -> tuple:
     """The entry points (shared estimates, per-edge ones) looping over the chunks with ``loop`` (range; prange,
-    with ``parallel``)."""
+    with ``parallel``), for one case (accurate, adapt) of the parameters — False for parameters of another case,
+    nothing touched — or, with ``case`` None, for any (:func:`_chunk_of`)."""
+    chunk, matches = _chunk_of(case)
 
     def slot(episodes, broadcast, active, perturbations, missions, graphs, params, scratch, outputs):
         """One slot of every episode, chunk after chunk (slot_serial) or the chunks spread over threads with
@@ -787,14 +843,14 @@ def _slots(loop, parallel: bool) -> tuple:
         prm = Params(*params)
         scr = SoAScratch(*scratch)
         out = Outputs(*outputs)
-        if not qualifies(ep, active, out, grs, prm):
+        if not matches(prm) or not qualifies(ep, active, out, grs, prm):
             return False
         graph = episode_graph(grs, 0)
         B = ep.X.shape[0]
         for c in loop((B + LANES - 1) // LANES):
             b0 = c * LANES
             w = get_thread_id() if parallel else 0  # the thread's scratch
-            _chunk_slot(b0, min(LANES, B - b0), w, ep, broadcast, dist, msn, graph, prm, scr, out, None, None)
+            chunk(b0, min(LANES, B - b0), w, ep, broadcast, dist, msn, graph, prm, scr, out, None, None)
         return True
 
     def slot_edges(
@@ -812,25 +868,39 @@ def _slots(loop, parallel: bool) -> tuple:
         out = Outputs(*outputs)
         escr = EdgeSoAScratch(*edge_scratch)
         edg = Edges(*edges)
-        if not qualifies(ep, active, out, grs, prm):
+        if not matches(prm) or not qualifies(ep, active, out, grs, prm):
             return False
         graph = episode_graph(grs, 0)
         B = ep.X.shape[0]
         for c in loop((B + LANES - 1) // LANES):
             b0 = c * LANES
             w = get_thread_id() if parallel else 0
-            _chunk_slot(b0, min(LANES, B - b0), w, ep, broadcast, dist, msn, graph, prm, scr, out, edg, escr)
+            chunk(b0, min(LANES, B - b0), w, ep, broadcast, dist, msn, graph, prm, scr, out, edg, escr)
         return True
 
     return slot, slot_edges
 
 
-_SERIAL, _SERIAL_EDGES = _slots(range, False)
-_THREADED, _THREADED_EDGES = _slots(prange, True)
-slot_serial = kn.compiled_as(_SERIAL, "slot_serial", parallel=False)
-slot_parallel = kn.compiled_as(_THREADED, "slot_parallel", parallel=True)
-slot_serial_edges = kn.compiled_as(_SERIAL_EDGES, "slot_serial_edges", parallel=False)
-slot_parallel_edges = kn.compiled_as(_THREADED_EDGES, "slot_parallel_edges", parallel=True)
+def _entry_points(case: tuple[bool, bool] | None, tag: str) -> tuple:
+    """slot_serial, slot_parallel, slot_serial_edges, slot_parallel_edges of one case (None: any), named with
+    ``tag`` for their cache files."""
+    serial, serial_edges = _slots(range, False, case)
+    threaded, threaded_edges = _slots(prange, True, case)
+    return (
+        kn.compiled_as(serial, "slot_serial" + tag, parallel=False),
+        kn.compiled_as(threaded, "slot_parallel" + tag, parallel=True),
+        kn.compiled_as(serial_edges, "slot_serial_edges" + tag, parallel=False),
+        kn.compiled_as(threaded_edges, "slot_parallel_edges" + tag, parallel=True),
+    )
+
+
+slot_serial, slot_parallel, slot_serial_edges, slot_parallel_edges = _entry_points(None, "")
+#: (accurate, adapt) → that case's four entry points, what a simulator runs (:func:`slot_kernel`)
+CASE_KERNELS = {
+    (acc, ad): _entry_points((acc, ad), f"_{'accurate' if acc else 'constant'}{'_adapt' if ad else ''}")
+    for acc in (True, False)
+    for ad in (True, False)
+}
 
 
 #: From this many episodes on a DI batch tries the SoA slot: half a chunk, whose padding lanes cost about what the
@@ -838,14 +908,20 @@ slot_parallel_edges = kn.compiled_as(_THREADED_EDGES, "slot_parallel_edges", par
 SOA_MIN_B = LANES // 2
 
 
-def slot_kernel(model: int, num_episodes: int, parallel: bool, per_edge: bool = False):
+def slot_kernel(
+    model: int, num_episodes: int, parallel: bool, per_edge: bool = False, case: tuple[bool, bool] | None = None
+):
     """The SoA entry point a batch of ``num_episodes`` episodes of model id ``model`` tries each slot (D56), called
     as :func:`slot_serial` (the threaded one through etc_marl.core.threads), or with per-edge estimates as
     :func:`slot_serial_edges` (D60); None when it never applies (not the double integrator, or fewer than
-    :data:`SOA_MIN_B` episodes)."""
+    :data:`SOA_MIN_B` episodes). ``case`` (accurate estimator, γ ≠ 0) of the batch's parameters: that case's
+    entry points, which compile its right-hand side alone (:data:`CASE_KERNELS`); None: the generic ones."""
     if model != DI or num_episodes < SOA_MIN_B:
         return None
-    serial, threaded = (slot_serial_edges, slot_parallel_edges) if per_edge else (slot_serial, slot_parallel)
+    kernels = (slot_serial, slot_parallel, slot_serial_edges, slot_parallel_edges)
+    if case is not None:
+        kernels = CASE_KERNELS[(bool(case[0]), bool(case[1]))]
+    serial, threaded = (kernels[2], kernels[3]) if per_edge else (kernels[0], kernels[1])
     if parallel:
         return functools.partial(threads.run_threaded, threaded)
     return serial

@@ -67,7 +67,7 @@ from etc_marl.core import channel as ch
 from etc_marl.core import disturbances, layout, threads
 from etc_marl.core import kernels as kn
 from etc_marl.core import kernels_soa as soa
-from etc_marl.core.estimators import ESTIMATOR_ID
+from etc_marl.core.estimators import ACCURATE, ESTIMATOR_ID
 from etc_marl.core.formation import Graph, Graphs
 from etc_marl.core.kernel_args import Edges, Episodes, Missions, Outputs, Params, Perturbations
 from etc_marl.core.reference import agent_targets, reference_at, reference_params, reference_rows
@@ -282,9 +282,11 @@ class BatchSimulator:
         )
         # episodes innermost (D56): the double integrator's SoA slot for the batches that qualify (kernels_soa)
         # (soa_slot False: never, D67)
-        self._soa = soa.slot_kernel(model_id, B, self.parallel) if soa_slot else None
+        # the entry points of this batch's case (accurate estimator, γ ≠ 0), which compile that case alone
+        case = (self._params.estimator == ACCURATE, self._params.gamma != 0.0)
+        self._soa = soa.slot_kernel(model_id, B, self.parallel, case=case) if soa_slot else None
         self._soa_scratch = tuple(soa.empty_scratch(N)) if self._soa is not None else ()
-        self._soa_edges = soa.slot_kernel(model_id, B, self.parallel, per_edge=True) if soa_slot else None  # D60
+        self._soa_edges = soa.slot_kernel(model_id, B, self.parallel, per_edge=True, case=case) if soa_slot else None
         self._soa_escratch: tuple = ()  # sized to the Edges' width on first use (_soa_slot)
         self._soa_kept: tuple | None = None  # the SoA slot's arguments after the perturbations (_soa_tail)
         self.dt = sc.dt
