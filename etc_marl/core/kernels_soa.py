@@ -815,6 +815,7 @@ def _chunk_of(case: tuple[bool, bool] | None):
 
 @njit(cache=True, _nrt=False)
 def _any_case(prm):
+    """The generic entry points' parameter check: every case is theirs."""
     return True
 
 
