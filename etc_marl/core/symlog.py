@@ -7,11 +7,13 @@ with m in [√2/2, √2), log m = 2 atanh(s) with s = (m − 1)/(m + 1) by its o
 (x − (u − 1))/u for the rounding of 1 + x — and then the float32 the observation stores is taken from it only
 where that is certain:
 
-- the fast value y and the library's value both lie within a relative :data:`TRUST` of log1p(x) (the fast one's
-  measured error is below 2⁻⁵⁰, tests/test_symlog.py; the library's is below one ulp, 2⁻⁵²);
+- the fast value y and the library's value both lie within a relative :data:`TRUST` of log1p(x) (the fast one
+  differs from the library's by at most 2⁻⁵⁰·⁴ as measured, and the test bounds it by 2⁻⁴⁸, tests/test_symlog.py;
+  the library's own error is below one ulp, 2⁻⁵²);
 - so if y·(1 − TRUST) and y·(1 + TRUST) round to the same float32, the library's value rounds to it too
   (rounding is monotonic), and that float32 is stored;
-- otherwise (an interval that straddles a float32 rounding boundary, about one entry in 10⁴ at TRUST = 2⁻⁴⁰), and
+- otherwise (an interval that straddles a float32 rounding boundary: about one entry in 30 000 at TRUST = 2⁻⁴⁰,
+  the interval's width over a float32 ulp), and
   for an entry that is not finite or beyond 10³⁰⁰, the library's ``log1p`` is called as before.
 
 The stored float32 is therefore the one the library's ``log1p`` gives, entry for entry (the observation is the
